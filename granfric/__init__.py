@@ -1,0 +1,46 @@
+"""granfric: differentiable stick-slip friction of sheared granular layers.
+
+The Furukawa–Hayakawa model: a plate of mass M on a granular layer, pulled through a spring
+k driven at speed V, with a friction that weakens as the layer fluidizes,
+θ(τ) = 1 − exp(−(α τ)^n). Two solvers: an exact event-driven one and a smoothed diffrax
+ODE; both are JAX-differentiable and vmappable.
+
+Importing granfric enables JAX's float64 mode (``jax_enable_x64``): every result a user sees
+is double precision. Set the environment variable ``GRANFRIC_NO_X64=1`` before import to
+leave JAX's setting alone.
+"""
+
+import importlib.metadata as _metadata
+import os as _os
+
+import jax as _jax
+
+if _os.environ.get("GRANFRIC_NO_X64", "") not in ("1", "true", "yes"):
+    _jax.config.update("jax_enable_x64", True)
+
+from ._dimensionless import Dimensionless as Dimensionless
+from ._dimensionless import force_scale as force_scale
+from ._dimensionless import from_dimensionless as from_dimensionless
+from ._dimensionless import length_scale as length_scale
+from ._dimensionless import time_scale as time_scale
+from ._dimensionless import to_dimensionless as to_dimensionless
+from ._dimensionless import velocity_scale as velocity_scale
+from ._exact import simulate_exact as simulate_exact
+from ._exact import stick_slip_cycle as stick_slip_cycle
+from ._smooth import DEFAULT_RELAXATION as DEFAULT_RELAXATION
+from ._smooth import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
+from ._smooth import simulate_smooth as simulate_smooth
+from ._smooth import smooth_cycle as smooth_cycle
+from ._friction import dynamic_friction as dynamic_friction
+from ._friction import fluidization as fluidization
+from ._params import Apparatus as Apparatus
+from ._params import FrictionParams as FrictionParams
+from ._results import REGIMES as REGIMES
+from ._results import STATUSES as STATUSES
+from ._results import Cycle as Cycle
+from ._results import Trajectory as Trajectory
+
+try:
+    __version__ = _metadata.version("granfric")
+except _metadata.PackageNotFoundError:  # running from a source tree without installing
+    __version__ = "0+unknown"
