@@ -259,7 +259,8 @@ def _smooth_cycle(params, apparatus, t_end, n_cycles, opts):
     valid, d = _sanitise(params, apparatus)
     sc = _scales(d, opts.smoothing, opts.relaxation)
     t_unit = time_scale(apparatus)
-    end = jnp.where(jnp.isfinite(t_end), t_end / t_unit, _default_t_end(d, n_cycles))
+    given = jnp.isfinite(t_end)
+    end = jnp.where(given, jnp.where(given, t_end, 1.0) / t_unit, _default_t_end(d, n_cycles))
     sol = _solve(d, sc, end, opts, diffrax.SaveAt(steps=True, dense=True))
     ts, ys = sol.ts, sol.ys
     have = jnp.isfinite(ts)
