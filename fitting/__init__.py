@@ -1,0 +1,18 @@
+"""Fitting layer of granfric: measured curves in, model parameters out.
+
+The data half lives here: the dataset format (``docs/dataset-format.md``), its loader and
+the WebPlotDigitizer importer. It does not import the model, so data can be checked and
+imported without JAX.
+"""
+
+from ._dataset import Curve as Curve
+from ._dataset import Dataset as Dataset
+from ._dataset import DatasetError as DatasetError
+from ._dataset import dataset_hash as dataset_hash
+from ._dataset import load_dataset as load_dataset
+from ._dataset import read_xy as read_xy
+from ._units import CURVE_KINDS as CURVE_KINDS
+from ._units import UNITS as UNITS
+from ._units import CurveKind as CurveKind
+from ._units import Unit as Unit
+from ._wpd import import_wpd as import_wpd
