@@ -31,6 +31,10 @@ from ._smooth import DEFAULT_RELAXATION as DEFAULT_RELAXATION
 from ._smooth import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
 from ._smooth import simulate_smooth as simulate_smooth
 from ._smooth import smooth_cycle as smooth_cycle
+from ._profiles import FrictionLoop as FrictionLoop
+from ._profiles import first_slip_onset as first_slip_onset
+from ._profiles import friction_velocity_loop as friction_velocity_loop
+from ._profiles import slip_velocity_profile as slip_velocity_profile
 from ._friction import dynamic_friction as dynamic_friction
 from ._friction import fluidization as fluidization
 from ._params import Apparatus as Apparatus
