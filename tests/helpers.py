@@ -1,0 +1,63 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _as_float_array(x):
+    return np.asarray(x, dtype=float)
+
+
+def assert_close_pairs(pairs, rtol, atol=0.0, *, context=""):
+    """Compare named (got, want) pairs; report every failing name in one message.
+
+    Args:
+        pairs: dict name -> (got, want); values are scalars or arrays (broadcast together).
+        rtol: relative tolerance, a float or a dict name -> float (every name must appear).
+        atol: absolute tolerance, a float or a dict name -> float (missing names get 0).
+        context: prefix for the failure message (e.g. the parameter case).
+
+    A pair fails when any element has |got - want| > atol + rtol |want|, or when got and
+    want are not both finite where want is finite (NaN in both places counts as equal, so a
+    regime without a period can be compared too).
+    """
+    if not pairs:
+        raise AssertionError("assert_close_pairs called with no pairs")
+    if isinstance(rtol, dict):
+        missing = set(pairs) - set(rtol)
+        if missing:
+            raise AssertionError(f"no rtol given for {sorted(missing)}")
+    failures = []
+    for name, pair in pairs.items():
+        if not (isinstance(pair, tuple) and len(pair) == 2):
+            raise AssertionError(f"pair {name!r} is not a (got, want) tuple")
+        got, want = (_as_float_array(v) for v in pair)
+        r = rtol[name] if isinstance(rtol, dict) else rtol
+        a = atol.get(name, 0.0) if isinstance(atol, dict) else atol
+        got_b, want_b = np.broadcast_arrays(got, want)
+        both_nan = np.isnan(got_b) & np.isnan(want_b)
+        err = np.abs(got_b - want_b)
+        bad = ~both_nan & ~(err <= a + r * np.abs(want_b))  # NaN err counts as bad
+        if np.any(bad):
+            i = (
+                np.unravel_index(
+                    np.argmax(np.where(bad, np.nan_to_num(err, nan=np.inf), -1)), bad.shape
+                )
+                if bad.ndim
+                else ()
+            )
+            g, w = float(got_b[i]), float(want_b[i])
+            rel = abs(g - w) / abs(w) if w != 0 and math.isfinite(w) else math.inf
+            where = f" at index {tuple(int(j) for j in i)}" if bad.ndim else ""
+            failures.append(
+                f"{name}: got {g!r}, want {w!r}{where} (rel err {rel:.3e}, rtol {r:g}, "
+                f"atol {a:g}; {int(np.sum(bad))} of {bad.size} elements fail)"
+            )
+    if failures:
+        head = f"{context}: " if context else ""
+        raise AssertionError(
+            head + f"{len(failures)} of {len(pairs)} pairs differ:\n  " + "\n  ".join(failures)
+        )
