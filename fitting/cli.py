@@ -112,4 +112,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    # Run the imported module's main, so subcommands and this block share one UsageError.
+    from fitting.cli import main as _main
+
+    sys.exit(_main())

@@ -1,0 +1,97 @@
+"""jit, vmap and grad pass through both solvers; a bad point in a batch is flagged, not fatal."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import granfric as gf
+
+P = gf.FrictionParams.paper()
+
+
+def _cycle_at(k, V, alpha):
+    params = gf.FrictionParams(alpha=alpha, b=0.392, F0=0.44, F1=0.22)
+    return gf.stick_slip_cycle(params, gf.Apparatus(k=k, M=0.0109, V=V))
+
+
+def test_vmap_over_apparatus_matches_single_calls():
+    Vs = jnp.array([20e-6, 113.33e-6, 1e-3])
+    batch = jax.vmap(lambda V: gf.stick_slip_cycle(P, gf.Apparatus(k=134.7, M=0.0109, V=V)))(Vs)
+    assert batch.period.shape == (3,)
+    for i, V in enumerate(np.asarray(Vs)):
+        single = gf.stick_slip_cycle(P, gf.Apparatus(k=134.7, M=0.0109, V=float(V)))
+        for name in ("period", "amplitude", "v_max", "slip_duration"):
+            np.testing.assert_allclose(
+                float(getattr(batch, name)[i]), float(getattr(single, name)), rtol=1e-12
+            )
+
+
+def test_vmap_over_friction_parameters_and_pytree_inputs():
+    n = 3
+    params = gf.FrictionParams(
+        alpha=jnp.array([80.0, 146.99, 300.0]),
+        b=jnp.full(n, 0.392),
+        F0=jnp.full(n, 0.44),
+        F1=jnp.array([0.15, 0.22, 0.3]),
+        n=jnp.full(n, 2.0),
+    )
+    apparatus = gf.Apparatus.paper_fig2()
+    batch = jax.vmap(gf.stick_slip_cycle, in_axes=(0, None))(params, apparatus)
+    assert np.all(np.asarray(batch.status) == 0)
+    # Larger F1: more weakening, larger amplitude.
+    assert np.all(np.diff(np.asarray(batch.amplitude)[[0, 1]]) != 0)
+    single = gf.stick_slip_cycle(gf.FrictionParams(alpha=300.0, b=0.392, F0=0.44, F1=0.3), apparatus)
+    np.testing.assert_allclose(float(batch.period[2]), float(single.period), rtol=1e-12)
+
+
+def test_jit_of_a_user_function():
+    f = jax.jit(lambda V: _cycle_at(134.7, V, 146.99).period)
+    assert np.isclose(float(f(113.33e-6)), float(_cycle_at(134.7, 113.33e-6, 146.99).period))
+
+
+def test_grad_through_vmap():
+    def total_period(alpha):
+        Vs = jnp.array([50e-6, 113.33e-6])
+        return jnp.sum(jax.vmap(lambda V: _cycle_at(134.7, V, alpha).period)(Vs))
+
+    g = jax.grad(total_period)(146.99)
+    h = 1e-3
+    fd = (total_period(146.99 + h) - total_period(146.99 - h)) / (2 * h)
+    np.testing.assert_allclose(float(g), float(fd), rtol=1e-4)
+
+
+def test_invalid_point_in_a_batch_is_flagged_not_fatal():
+    ks = jnp.array([134.7, -5.0, 1077.0, jnp.nan])
+    batch = jax.vmap(lambda k: gf.stick_slip_cycle(P, gf.Apparatus(k=k, M=0.0109, V=113.33e-6)))(ks)
+    status = np.asarray(batch.status)
+    assert list(status) == [0, 1, 0, 1]
+    assert list(batch.regime) == ["stick-slip", "invalid-input", "stick-slip", "invalid-input"]
+    good = np.asarray(batch.period)[[0, 2]]
+    assert np.all(np.isfinite(good))
+    single = gf.stick_slip_cycle(P, gf.Apparatus(k=1077.0, M=0.0109, V=113.33e-6))
+    np.testing.assert_allclose(good[1], float(single.period), rtol=1e-12)
+    assert np.all(np.isnan(np.asarray(batch.period)[[1, 3]]))  # NaN, and flagged by status
+
+
+def test_invalid_friction_point_flagged_in_batch():
+    alphas = jnp.array([146.99, -1.0])
+    batch = jax.vmap(lambda a: _cycle_at(134.7, 113.33e-6, a))(alphas)
+    assert list(np.asarray(batch.status)) == [0, 1]
+
+
+def test_smooth_solver_vmaps_and_flags_invalid_points():
+    Vs = jnp.array([113.33e-6, -1.0])
+    batch = jax.vmap(
+        lambda V: gf.smooth_cycle(P, gf.Apparatus(k=134.7, M=0.0109, V=V), t_end=8.0)
+    )(Vs)
+    assert list(np.asarray(batch.status)) == [0, 1]
+    exact = gf.stick_slip_cycle(P, gf.Apparatus.paper_fig2())
+    np.testing.assert_allclose(float(batch.period[0]), float(exact.period), rtol=2e-3)
+
+
+def test_trajectories_vmap():
+    ts = jnp.linspace(0.0, 10.0, 50)
+    Vs = jnp.array([100e-6, 113.33e-6])
+    traj = jax.vmap(lambda V: gf.simulate_exact(P, gf.Apparatus(k=134.7, M=0.0109, V=V), ts))(Vs)
+    assert traj.x.shape == (2, 50)
+    np.testing.assert_allclose(np.asarray(traj.dx), np.asarray(Vs)[:, None] * ts - np.asarray(traj.x), atol=1e-15)
