@@ -103,6 +103,97 @@ _EV_V, _EV_A, _EV_STICK, _NO_EVENT = 0, 1, 2, -1
 _PASSED_TOL = 1e-9
 
 
+class _BracketState(eqx.Module):
+    lower: jax.Array
+    upper: jax.Array
+    f_lower: jax.Array
+    f_upper: jax.Array
+    side: jax.Array
+    step_size: jax.Array
+    f_value: jax.Array
+
+
+def _summed_value(fn, y, args):
+    f, aux = fn(y, args)
+    return sum(jax.tree.leaves(f)), aux
+
+
+class _EventRegulaFalsi(optx.AbstractRootFinder):
+    """Bracketed root finder for diffrax's event location (Illinois regula falsi).
+
+    diffrax hands the root finder a tuple with one entry per event function — the entries of
+    events that did not trigger are identically zero — and the bracket [t_prev, t_next] of the
+    step over which the triggered one changed sign. Working on the sum, this method keeps the
+    root bracketed (Newton's method does not: near a grazing re-stick the velocity has a
+    double root and zero slope at the step end, where Newton would start) and converges
+    superlinearly. A degenerate bracket (no sign change, e.g. a zero-length solve) returns
+    its upper end, which is what diffrax expects when no event fired.
+    """
+
+    rtol: float
+    atol: float
+    norm = staticmethod(optx.max_norm)
+
+    def init(self, fn, y, args, options, f_struct, aux_struct, tags):
+        lower = jnp.asarray(options["lower"], y.dtype)
+        upper = jnp.asarray(options["upper"], y.dtype)
+        f_lower, _ = _summed_value(fn, lower, args)
+        f_upper, _ = _summed_value(fn, upper, args)
+        return _BracketState(
+            lower=lower,
+            upper=upper,
+            f_lower=f_lower,
+            f_upper=f_upper,
+            side=jnp.asarray(0),
+            step_size=jnp.asarray(jnp.inf, y.dtype),
+            f_value=f_upper,
+        )
+
+    def step(self, fn, y, args, options, state, tags):
+        f_y, aux = _summed_value(fn, y, args)
+        in_lower_half = jnp.sign(f_y) == jnp.sign(state.f_lower)
+        lower = jnp.where(in_lower_half, y, state.lower)
+        f_lower = jnp.where(in_lower_half, f_y, state.f_lower)
+        upper = jnp.where(in_lower_half, state.upper, y)
+        f_upper = jnp.where(in_lower_half, state.f_upper, f_y)
+        # Illinois: halve the stale end's value when the same end is kept twice.
+        f_upper = jnp.where(in_lower_half & (state.side == 1), 0.5 * f_upper, f_upper)
+        f_lower = jnp.where(~in_lower_half & (state.side == -1), 0.5 * f_lower, f_lower)
+        side = jnp.where(in_lower_half, 1, -1)
+        denom = f_upper - f_lower
+        secant = (lower * f_upper - upper * f_lower) / jnp.where(denom == 0, 1.0, denom)
+        inside = (denom != 0) & (secant > jnp.minimum(lower, upper)) & (
+            secant < jnp.maximum(lower, upper)
+        )
+        new_y = jnp.where(inside, secant, 0.5 * (lower + upper))
+        bracketed = jnp.sign(state.f_lower) != jnp.sign(state.f_upper)
+        new_y = jnp.where(bracketed & (f_y != 0), new_y, y)
+        new_state = _BracketState(
+            lower=lower,
+            upper=upper,
+            f_lower=f_lower,
+            f_upper=f_upper,
+            side=side,
+            step_size=jnp.abs(new_y - y),
+            f_value=f_y,
+        )
+        return new_y, new_state, aux
+
+    def terminate(self, fn, y, args, options, state, tags):
+        scale = self.atol + self.rtol * jnp.abs(y)
+        bracketed = jnp.sign(state.f_lower) != jnp.sign(state.f_upper)
+        done = (
+            ~bracketed
+            | (state.f_value == 0)
+            | (jnp.abs(state.upper - state.lower) < scale)
+            | (state.step_size < 1e-2 * scale)
+        )
+        return done, optx.RESULTS.successful
+
+    def postprocess(self, fn, y, aux, args, options, state, tags, result):
+        return y, aux, {}
+
+
 class SolverOptions(eqx.Module):
     """Numerical settings of the exact solver (dimensionless tolerances)."""
 
@@ -135,7 +226,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
     """
     term = diffrax.ODETerm(_slip_field)
     controller = diffrax.PIDController(rtol=opts.rtol, atol=opts.atol)
-    root_finder = optx.Newton(rtol=1e-13, atol=1e-14)
+    root_finder = _EventRegulaFalsi(rtol=1e-13, atol=1e-13)
     event = diffrax.Event(
         (_cond_drive_speed, _cond_velocity_extremum, _cond_restick),
         root_finder=root_finder,
