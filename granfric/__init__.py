@@ -18,6 +18,7 @@ import jax as _jax
 if _os.environ.get("GRANFRIC_NO_X64", "") not in ("1", "true", "yes"):
     _jax.config.update("jax_enable_x64", True)
 
+from ._critical import critical_velocity as critical_velocity
 from ._dimensionless import Dimensionless as Dimensionless
 from ._dimensionless import force_scale as force_scale
 from ._dimensionless import from_dimensionless as from_dimensionless
@@ -27,6 +28,14 @@ from ._dimensionless import to_dimensionless as to_dimensionless
 from ._dimensionless import velocity_scale as velocity_scale
 from ._exact import simulate_exact as simulate_exact
 from ._exact import stick_slip_cycle as stick_slip_cycle
+from ._sweep import sweep as sweep
+from ._transition import DriveSweep as DriveSweep
+from ._transition import SteadySlidingStability as SteadySlidingStability
+from ._transition import TransitionSummary as TransitionSummary
+from ._transition import drive_speed_sweep as drive_speed_sweep
+from ._transition import hysteresis_window as hysteresis_window
+from ._transition import steady_sliding_stability as steady_sliding_stability
+from ._transition import transition_summary as transition_summary
 from ._smooth import DEFAULT_RELAXATION as DEFAULT_RELAXATION
 from ._smooth import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
 from ._smooth import simulate_smooth as simulate_smooth

@@ -36,8 +36,9 @@ adaptive solver (Tsit5) is used rather than an implicit one; ``solver=`` accepts
 solver (``diffrax.Kvaerno5()`` works too, and is measured in ``benchmarks/``).
 
 Spurious creep (regularised friction creeps instead of sticking) is bounded: after re-stick
-v decays from η with time constant t_c, so the creep per stick is about η t_c = 10 ε r F̃_max
-(in units of M g/k), i.e. ~10⁻⁶ of the slip distance at the defaults.
+v decays from η with time constant t_c, so the creep per stick is about η t_c = 30 ε r F̃_max
+(in units of M g/k); measured, 2–3·10⁻⁵ of the slip distance at the defaults
+(docs/smoothing.md), against a requirement of 10⁻³.
 """
 
 from __future__ import annotations

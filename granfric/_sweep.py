@@ -1,0 +1,144 @@
+"""Batch evaluation of cycle observables: chunked vmap, sharded over all JAX devices."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from ._exact import stick_slip_cycle
+from ._params import Apparatus, FrictionParams
+from ._results import Cycle
+
+_FIELDS = (
+    "period",
+    "amplitude",
+    "dx_max",
+    "dx_min",
+    "v_max",
+    "slip_duration",
+    "stick_duration",
+    "dx_steady",
+    "regime_code",
+    "status",
+)
+
+
+class ProgressBar:
+    """A minimal progress bar on stderr, shown only once work has taken more than ``delay`` s."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, delay: float = 1.0):
+        self.total, self.label, self.enabled, self.delay = total, label, enabled, delay
+        self.start = time.perf_counter()
+        self.shown = False
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        if not self.shown and elapsed < self.delay and done < self.total:
+            return
+        if not self.shown and done >= self.total and elapsed < self.delay:
+            return
+        self.shown = True
+        frac = done / max(self.total, 1)
+        width = 30
+        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - done) / rate if rate > 0 else float("inf")
+        eta_txt = f"{eta:5.0f}s left" if math.isfinite(eta) else "      "
+        sys.stderr.write(
+            f"\r{self.label} [{bar}] {done}/{self.total} ({rate:,.0f}/s, {eta_txt})"
+        )
+        if done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _broadcast(params: FrictionParams, apparatus: Apparatus):
+    """Broadcast every field to one common shape; return flat (N,) pytrees and the shape."""
+    leaves = [jnp.asarray(x) for x in jax.tree.leaves((params, apparatus))]
+    shape = np.broadcast_shapes(*(leaf.shape for leaf in leaves))
+    flat = jax.tree.map(
+        lambda x: np.broadcast_to(np.asarray(x, dtype=float), shape).reshape(-1),
+        (params, apparatus),
+    )
+    return flat, shape
+
+
+def _mesh():
+    devices = np.array(jax.devices())
+    return Mesh(devices, ("batch",))
+
+
+@eqx.filter_jit
+def _batched_cycle(params, apparatus, rtol, atol):
+    return jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))(params, apparatus)
+
+
+def sweep(
+    params: FrictionParams,
+    apparatus: Apparatus,
+    *,
+    chunk_size: int = 16384,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    shard: bool = True,
+    progress: bool = True,
+) -> Cycle:
+    """Cycle observables over a batch of apparatus and friction parameters (exact solver).
+
+    Every field of ``params`` and ``apparatus`` may be an array; all are broadcast together
+    (numpy rules), so a grid is ``Apparatus(k=k[:, None], M=M, V=V[None, :])`` and a point
+    list is equal-length 1-D arrays. Points are evaluated by ``jax.vmap`` of
+    :func:`stick_slip_cycle` in chunks of ``chunk_size`` (memory stays bounded whatever the
+    batch size; the last chunk is padded so nothing recompiles), each chunk sharded over all
+    JAX devices along the batch axis (``jax.sharding``), so the same call uses every device
+    of a multi-device or multi-host setup.
+
+    A point whose inputs are invalid or whose solve failed is flagged in ``status`` (see
+    ``STATUSES``) with NaN observables; the rest of the batch is unaffected. (Invalid
+    concrete values are already refused when the parameter objects are made.)
+
+    Args:
+        params, apparatus: the batch (any broadcast-compatible shapes).
+        chunk_size: points per compiled call (rounded up to a multiple of the device count).
+        rtol, atol: solver tolerances (dimensionless), as in :func:`stick_slip_cycle`.
+        shard: shard each chunk over ``jax.devices()``.
+        progress: show a progress bar on stderr for sweeps taking more than a second.
+
+    Returns:
+        A :class:`Cycle` whose fields are numpy arrays of the broadcast shape.
+    """
+    (flat_params, flat_apparatus), shape = _broadcast(params, apparatus)
+    n = int(np.prod(shape, dtype=np.int64))
+    n_dev = len(jax.devices()) if shard else 1
+    chunk = max(n_dev, int(math.ceil(min(chunk_size, max(n, 1)) / n_dev)) * n_dev)
+    sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if shard and n_dev > 1 else None
+    out = {
+        name: np.empty(n, dtype=np.int64 if name in ("regime_code", "status") else float)
+        for name in _FIELDS
+    }
+    bar = ProgressBar(n, "sweep", enabled=progress)
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+
+        def take(x):
+            part = x[start:stop]
+            if stop - start < chunk:  # pad with the chunk's first point; dropped below
+                part = np.concatenate([part, np.repeat(part[:1], chunk - (stop - start))])
+            return part if sharding is None else jax.device_put(part, sharding)
+
+        p_chunk = jax.tree.map(take, flat_params)
+        a_chunk = jax.tree.map(take, flat_apparatus)
+        result = _batched_cycle(p_chunk, a_chunk, rtol, atol)
+        for name in _FIELDS:
+            out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
+        bar.update(stop)
+    return Cycle(**{name: out[name].reshape(shape) for name in _FIELDS})
