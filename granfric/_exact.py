@@ -186,7 +186,7 @@ class _EventRegulaFalsi(optx.AbstractRootFinder):
             ~bracketed
             | (state.f_value == 0)
             | (jnp.abs(state.upper - state.lower) < scale)
-            | (state.step_size < 1e-2 * scale)
+            | (state.step_size < scale)
         )
         return done, optx.RESULTS.successful
 
@@ -226,7 +226,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
     """
     term = diffrax.ODETerm(_slip_field)
     controller = diffrax.PIDController(rtol=opts.rtol, atol=opts.atol)
-    root_finder = _EventRegulaFalsi(rtol=1e-13, atol=1e-13)
+    root_finder = _EventRegulaFalsi(rtol=1e-12, atol=1e-12)
     event = diffrax.Event(
         (_cond_drive_speed, _cond_velocity_extremum, _cond_restick),
         root_finder=root_finder,

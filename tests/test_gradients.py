@@ -7,13 +7,13 @@ import pytest
 
 import granfric as gf
 
-NAMES = ("alpha", "b", "F1", "k", "M", "V")
-THETA0 = np.array([146.99, 0.392, 0.22, 134.7, 0.0109, 113.33e-6])
+NAMES = ("alpha", "b", "F0", "F1", "n", "k", "M", "V")
+THETA0 = np.array([146.99, 0.392, 0.44, 0.22, 2.0, 134.7, 0.0109, 113.33e-6])
 
 
 def _model(theta):
-    alpha, b, F1, k, M, V = theta
-    return gf.FrictionParams(alpha=alpha, b=b, F0=0.44, F1=F1), gf.Apparatus(k=k, M=M, V=V)
+    alpha, b, F0, F1, n, k, M, V = theta
+    return gf.FrictionParams(alpha=alpha, b=b, F0=F0, F1=F1, n=n), gf.Apparatus(k=k, M=M, V=V)
 
 
 def exact_observables(theta, rtol=1e-8, atol=1e-10):
