@@ -41,7 +41,11 @@ def finite_differences():
 
 
 def _relative_errors(jac, reference):
-    return np.abs(jac - reference) / np.abs(reference)
+    # F0 cancels from the slip dynamics (k δx = F_max at onset), so period and amplitude do
+    # not depend on it; zero derivatives are compared on the scale observable/parameter.
+    values = np.asarray(exact_observables(jnp.asarray(THETA0)))[:, None]
+    scale = np.maximum(np.abs(reference), 1e-6 * np.abs(values) / THETA0[None, :])
+    return np.abs(jac - reference) / scale
 
 
 def test_exact_gradients_match_finite_differences(finite_differences):
@@ -54,7 +58,12 @@ def test_exact_gradients_match_finite_differences(finite_differences):
         if not err[i, j] <= 1e-3
     }
     assert not failures, failures
-    assert np.all(np.abs(finite_differences) > 0)  # every parameter matters
+    f0 = NAMES.index("F0")
+    others = [j for j in range(len(NAMES)) if j != f0]
+    assert np.all(np.abs(finite_differences[:, others]) > 0)  # these parameters matter
+    # ... and F0 does not: relative sensitivity below 1e-8.
+    values = np.asarray(exact_observables(jnp.asarray(THETA0)))
+    assert np.all(np.abs(jac[:, f0]) * THETA0[f0] / values < 1e-8)
 
 
 def test_exact_forward_mode_agrees_with_reverse_mode():
@@ -66,7 +75,7 @@ def test_exact_forward_mode_agrees_with_reverse_mode():
 
     jf = np.asarray(jax.jacfwd(fwd)(jnp.asarray(THETA0)))
     jr = np.asarray(jax.jacrev(exact_observables)(jnp.asarray(THETA0)))
-    np.testing.assert_allclose(jf, jr, rtol=1e-4)
+    np.testing.assert_allclose(jf, jr, rtol=1e-4, atol=1e-12 * np.max(np.abs(jr)))
 
 
 def test_smooth_gradients_within_one_percent_and_converge(finite_differences):
