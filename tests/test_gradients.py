@@ -79,9 +79,14 @@ def test_exact_forward_mode_agrees_with_reverse_mode():
 
 
 def test_smooth_gradients_within_one_percent_and_converge(finite_differences):
+    """For alpha, b, F1, k, M, V. (The exact period does not depend on F0, while the
+    smoothing widths do, so the smoothed dT/dF0 is a spurious O(ε) number: 2e-5 relative
+    sensitivity at the default scale.)"""
+    checked = [NAMES.index(name) for name in ("alpha", "b", "F1", "k", "M", "V")]
     worst = {}
     for smoothing in (1e-2, 1e-4):
         jac = np.asarray(jax.jacrev(lambda th: smooth_observables(th, smoothing))(jnp.asarray(THETA0)))
-        worst[smoothing] = float(np.max(_relative_errors(jac, finite_differences)))
+        err = _relative_errors(jac, finite_differences)[:, checked]
+        worst[smoothing] = float(np.max(err))
     assert worst[1e-4] <= 1e-2, worst
     assert worst[1e-4] < worst[1e-2], worst
