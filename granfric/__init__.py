@@ -29,6 +29,10 @@ from ._dimensionless import velocity_scale as velocity_scale
 from ._exact import simulate_exact as simulate_exact
 from ._exact import stick_slip_cycle as stick_slip_cycle
 from ._sweep import sweep as sweep
+from ._plotting import critical_velocities as critical_velocities
+from ._plotting import plot_phase_diagram as plot_phase_diagram
+from ._plotting import plot_transition_curves as plot_transition_curves
+from ._plotting import save_figure as save_figure
 from ._transition import DriveSweep as DriveSweep
 from ._transition import SteadySlidingStability as SteadySlidingStability
 from ._transition import TransitionSummary as TransitionSummary
@@ -46,6 +50,11 @@ from ._profiles import friction_velocity_loop as friction_velocity_loop
 from ._profiles import slip_velocity_profile as slip_velocity_profile
 from ._friction import dynamic_friction as dynamic_friction
 from ._friction import fluidization as fluidization
+from ._paper_figures import early_slip_asymptote as early_slip_asymptote
+from ._paper_figures import figure_2 as figure_2
+from ._paper_figures import figure_3 as figure_3
+from ._paper_figures import figure_4 as figure_4
+from ._paper_figures import figure_5 as figure_5
 from ._params import Apparatus as Apparatus
 from ._params import FrictionParams as FrictionParams
 from ._results import REGIMES as REGIMES
