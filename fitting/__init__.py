@@ -1,8 +1,9 @@
 """Fitting layer of granfric: measured curves in, model parameters out.
 
 The data half lives here: the dataset format (``docs/dataset-format.md``), its loader and
-the WebPlotDigitizer importer. It does not import the model, so data can be checked and
-imported without JAX.
+the WebPlotDigitizer importer; they do not import the model, so data can be checked and
+imported without JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
+docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
 """
 
 from ._dataset import Curve as Curve
@@ -16,3 +17,19 @@ from ._units import UNITS as UNITS
 from ._units import CurveKind as CurveKind
 from ._units import Unit as Unit
 from ._wpd import import_wpd as import_wpd
+
+_FIT_NAMES = {
+    "fit": "._fit",
+    "FitResult": "._fit",
+    "FitProblem": "._model",
+    "gauss_newton": "._uncertainty",
+    "make_synthetic": "._synthetic",
+}
+
+
+def __getattr__(name):
+    if name in _FIT_NAMES:
+        import importlib
+
+        return getattr(importlib.import_module(_FIT_NAMES[name], __name__), name)
+    raise AttributeError(f"module 'fitting' has no attribute {name!r}")

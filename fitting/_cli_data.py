@@ -27,6 +27,15 @@ def add_parser(sub) -> None:
     imp.add_argument("--name", default=None, help="file name inside the dataset")
     imp.add_argument("--force", action="store_true", help="replace an existing file")
     imp.set_defaults(run=run_import, command="data import-wpd")
+    syn = dsub.add_parser(
+        "make-synthetic",
+        help="write the synthetic stand-in dataset (every curve kind, paper parameters)",
+        description="Write the synthetic dataset (fitting._synthetic) into DATASET_DIR.",
+    )
+    syn.add_argument("directory", metavar="DATASET_DIR")
+    syn.add_argument("--seed", type=int, default=None, help="noise seed (default: the fixed one)")
+    syn.add_argument("--force", action="store_true", help="overwrite existing files")
+    syn.set_defaults(run=run_make_synthetic, command="data make-synthetic")
 
 
 def run_import(args) -> int:
@@ -50,4 +59,18 @@ def run_import(args) -> int:
     except (ValueError, OSError) as exc:
         raise UsageError(f"granfric data import-wpd: error: {exc}") from None
     print(f"imported {args.export} -> {path}")
+    return 0
+
+
+def run_make_synthetic(args) -> int:
+    from ._io import OutputExistsError
+    from ._synthetic import SEED, make_synthetic
+
+    try:
+        path = make_synthetic(
+            args.directory, seed=SEED if args.seed is None else args.seed, force=args.force
+        )
+    except OutputExistsError as exc:
+        raise UsageError(f"granfric data make-synthetic: error: {exc}") from None
+    print(f"wrote the synthetic dataset to {path}")
     return 0

@@ -1,0 +1,125 @@
+"""``granfric fit``: fit friction parameters to a dataset (docs/fitting.md)."""
+
+from __future__ import annotations
+
+import math
+
+from .cli import UsageError, print_json
+
+_PROG = "granfric fit"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "fit",
+        help="fit friction parameters to a dataset",
+        description="Fit the Furukawa-Hayakawa friction parameters (alpha, b, F0, F1; "
+        "optionally n) to the curves of DATASET_DIR (docs/fitting.md).",
+    )
+    p.add_argument("dataset", metavar="DATASET_DIR")
+    p.add_argument("--free", default="alpha,b,F0,F1",
+                   help="comma-separated parameters to fit (from alpha,b,F0,F1,n)")
+    p.add_argument("--init", default="", help="start values, e.g. alpha=120,b=0.3 (SI / Mg)")
+    p.add_argument("--method", choices=("exact", "smooth"), default="exact")
+    p.add_argument("--optimizer", choices=("lm", "optimistix-lm", "adam-lbfgs"), default="lm")
+    p.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    p.add_argument("--starts", type=int, default=1, help="number of starts (best kept)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations")
+    p.add_argument("--max-steps", type=int, default=200, help="iterations per optimiser run")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--out", default=None, metavar="RESULT_DIR",
+                   help="write report.json, provenance.json and a plot per curve")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty RESULT_DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(run=run)
+
+
+def _parse_free(text):
+    from ._model import PARAM_NAMES
+
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [n for n in names if n not in PARAM_NAMES]
+    if bad or not names:
+        raise UsageError(
+            f"{_PROG}: error: --free {text!r}: expected names from {','.join(PARAM_NAMES)}"
+        )
+    if len(set(names)) != len(names):
+        raise UsageError(f"{_PROG}: error: --free {text!r} names a parameter twice")
+    return tuple(names)
+
+
+def _parse_init(text):
+    from ._model import PARAM_NAMES
+
+    init = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in PARAM_NAMES:
+            raise UsageError(
+                f"{_PROG}: error: --init item {item!r}: expected name=value with name in "
+                f"{','.join(PARAM_NAMES)}"
+            )
+        try:
+            number = float(value)
+        except ValueError:
+            raise UsageError(f"{_PROG}: error: --init {name}: not a number: {value!r}") from None
+        if not math.isfinite(number) or number <= 0 and name != "F0":
+            raise UsageError(f"{_PROG}: error: --init {name} = {value} must be finite and > 0")
+        init[name] = number
+    return init
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    free = _parse_free(args.free)
+    init = _parse_init(args.init)
+    if args.starts < 1:
+        raise UsageError(f"{_PROG}: error: --starts must be >= 1, got {args.starts}")
+    if args.max_steps < 1:
+        raise UsageError(f"{_PROG}: error: --max-steps must be >= 1, got {args.max_steps}")
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not args.force:
+            raise UsageError(
+                f"{_PROG}: error: {out} exists and is not empty; pass --force to overwrite it"
+            )
+
+    from ._dataset import DatasetError, load_dataset
+
+    try:
+        dataset = load_dataset(args.dataset)
+    except DatasetError as exc:
+        raise UsageError(f"{_PROG}: error: {exc}") from None
+
+    from ._fit import fit
+    from ._model import FitProblem
+
+    try:
+        problem = FitProblem(dataset, free, init, method=args.method)
+    except ValueError as exc:
+        raise UsageError(f"{_PROG}: error: {exc}") from None
+    result = fit(
+        dataset, free, init, method=args.method, optimizer=args.optimizer, loss=args.loss,
+        starts=args.starts, seed=args.seed, max_steps=args.max_steps,
+        progress=not args.quiet, problem=problem,
+    )
+    if out is not None:
+        from ._report import write_report
+
+        try:
+            write_report(out, problem, result, args.dataset, force=args.force)
+        except FileExistsError as exc:
+            raise UsageError(f"{_PROG}: error: {exc}") from None
+    if args.json:
+        print_json(result.as_json())
+    else:
+        from ._report import table
+
+        print(table(result))
+        if out is not None:
+            print(f"  report written to {out}")
+    return 0
