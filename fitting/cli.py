@@ -23,6 +23,10 @@ SUBCOMMANDS = {
     "simulate": "fitting._cli_simulate",
     "data": "fitting._cli_data",
     "fit": "fitting._cli_fit",
+    "sweep": "fitting._cli_sweep",
+    "vc": "fitting._cli_sweep",
+    "phase-diagram": "fitting._cli_sweep",
+    "figures": "fitting._cli_figures",
 }
 
 
