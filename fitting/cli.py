@@ -102,7 +102,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def use_all_cpu_cores() -> None:
+    """Expose every CPU core as a JAX device (sweeps shard their batches over devices).
+
+    Must run before JAX initialises its backend; an explicit device count in XLA_FLAGS wins.
+    """
+    import os
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        if cores and cores > 1:
+            os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={cores}".strip()
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ("sweep", "phase-diagram"):
+        use_all_cpu_cores()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

@@ -39,7 +39,7 @@ def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096):
     for sign in (1.0, -1.0):
         sol = diffrax.diffeqsolve(
             term,
-            diffrax.Tsit5(),
+            diffrax.Dopri5(),
             t,
             horizon,
             None,

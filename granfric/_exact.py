@@ -197,7 +197,7 @@ class _EventRegulaFalsi(optx.AbstractRootFinder):
 class SolverOptions(eqx.Module):
     """Numerical settings of the exact solver (dimensionless tolerances)."""
 
-    solver: diffrax.AbstractSolver = diffrax.Tsit5()
+    solver: diffrax.AbstractSolver = diffrax.Dopri5()
     rtol: float = 1e-10
     atol: float = 1e-12
     max_steps: int = eqx.field(static=True, default=4096)
@@ -226,7 +226,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
     """
     term = diffrax.ODETerm(_slip_field)
     controller = diffrax.PIDController(rtol=opts.rtol, atol=opts.atol)
-    root_finder = _EventRegulaFalsi(rtol=1e-12, atol=1e-12)
+    root_finder = _EventRegulaFalsi(rtol=1e-11, atol=1e-11)
     event = diffrax.Event(
         (_cond_drive_speed, _cond_velocity_extremum, _cond_restick),
         root_finder=root_finder,
@@ -390,7 +390,7 @@ def stick_slip_cycle(
     params: FrictionParams,
     apparatus: Apparatus,
     *,
-    solver: diffrax.AbstractSolver = diffrax.Tsit5(),
+    solver: diffrax.AbstractSolver = diffrax.Dopri5(),
     rtol: float = 1e-10,
     atol: float = 1e-12,
     max_steps: int = 4096,
@@ -410,7 +410,8 @@ def stick_slip_cycle(
     Args:
         params: friction law.
         apparatus: spring constant, plate mass, drive speed, gravity.
-        solver: diffrax solver for the slip phase (explicit: the slip is not stiff).
+        solver: diffrax solver for the slip phase (explicit: the slip is not stiff; Dopri5
+            measured fastest at equal accuracy, benchmarks/bench_core.py).
         rtol, atol: tolerances, in the paper's dimensionless variables (all of order one).
         max_steps: maximum solver steps per event segment.
         max_segments: maximum event segments per slip (4 for an ordinary stick-slip cycle).
@@ -518,7 +519,7 @@ def simulate_exact(
     apparatus: Apparatus,
     ts,
     *,
-    solver: diffrax.AbstractSolver = diffrax.Tsit5(),
+    solver: diffrax.AbstractSolver = diffrax.Dopri5(),
     rtol: float = 1e-10,
     atol: float = 1e-12,
     max_steps: int = 16384,

@@ -127,7 +127,9 @@ def sweep(
     order = np.lexsort((flat_apparatus.k, np.nan_to_num(drive, nan=np.inf)))
     flat_params, flat_apparatus = jax.tree.map(lambda x: x[order], (flat_params, flat_apparatus))
     n_dev = len(jax.devices()) if shard else 1
-    chunk = max(n_dev, int(math.ceil(min(chunk_size, max(n, 1)) / n_dev)) * n_dev)
+    # Small batches are padded to a power of two so that varying sizes share compilations.
+    wanted = min(chunk_size, 1 << max(n - 1, 1).bit_length())
+    chunk = max(n_dev, int(math.ceil(wanted / n_dev)) * n_dev)
     sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if shard and n_dev > 1 else None
     out = {
         name: np.empty(n, dtype=np.int64 if name in ("regime_code", "status") else float)
