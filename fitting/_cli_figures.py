@@ -33,14 +33,51 @@ def parse_formats(text: str) -> tuple[str, ...]:
     return formats
 
 
+def _fig6(params, data=None):
+    import numpy as np
+
+    import granfric as gf
+
+    fig = gf.plot_transition_curves(
+        params, 0.0109, [134.7, 500.0, 1077.0, 2000.0], np.geomspace(1e-6, 2e-2, 60)
+    )
+    if data:
+        amp_ax, period_ax = fig.axes[0], fig.axes[1]
+        for ax, key, scale in ((amp_ax, "amplitude", 1e6), (period_ax, "period", 1.0)):
+            for x, y, label in data.get(key, ()):
+                ax.plot(np.asarray(x) * _v_scale(ax), np.asarray(y) * _y_scale(ax, scale), "o",
+                        ms=3, mfc="none", label=label)
+            if data.get(key):
+                ax.legend(fontsize=7)
+    return fig
+
+
+def _v_scale(ax):
+    # plot_transition_curves labels its V axis in m/s or mm/s; follow its label.
+    return 1e3 if "mm/s" in ax.get_xlabel() else (1e6 if "µm/s" in ax.get_xlabel() else 1.0)
+
+
+def _y_scale(ax, default):
+    label = ax.get_ylabel()
+    if "µm" in label:
+        return 1e6
+    if "mm" in label and "/s" not in label:
+        return 1e3
+    if "(ms)" in label:
+        return 1e3
+    if "(s)" in label:
+        return 1.0
+    return default
+
+
 def draw_figures(params, out: Path, *, formats=("png", "pdf"), force=False, tag="", overlays=None,
-                 log=print) -> list[Path]:
-    """Draw Figs 2-6 for ``params`` into ``out``; returns the written files."""
+                 fig6_data=None, log=print) -> list[Path]:
+    """Draw Figs 2-6 for ``params`` into ``out`` (measured curves overlaid where given);
+    returns the written files."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     import granfric as gf
 
@@ -50,9 +87,7 @@ def draw_figures(params, out: Path, *, formats=("png", "pdf"), force=False, tag=
         "fig3_slip_velocity": lambda: gf.figure_3(params, overlay=overlays.get("fig3")),
         "fig4_friction_loop": lambda: gf.figure_4(params, overlay=overlays.get("fig4")),
         "fig5_transition": lambda: gf.figure_5(params, overlay=overlays.get("fig5")),
-        "fig6_amplitude_period": lambda: gf.plot_transition_curves(
-            params, 0.0109, [134.7, 500.0, 1077.0, 2000.0], np.geomspace(1e-6, 2e-2, 60)
-        ),
+        "fig6_amplitude_period": lambda: _fig6(params, fig6_data),
     }
     written = []
     for name in FIGURE_NAMES:

@@ -16,15 +16,15 @@ _Y_LABEL = {
     "deflection_series": ("spring deflection δx (µm)", 1e6),
     "force_series": ("spring force k δx / (M g)", 1.0),
     "position_series": ("plate position x (µm)", 1e6),
-    "velocity_series": ("plate velocity ẋ (mm/s)", 1e3),
-    "slip_velocity": ("plate velocity ẋ (mm/s)", 1e3),
+    "velocity_series": ("plate velocity dx/dt (mm/s)", 1e3),
+    "slip_velocity": ("plate velocity dx/dt (mm/s)", 1e3),
     "friction_velocity": ("friction F / (M g)", 1.0),
     "period_vs_V": ("period T (s)", 1.0),
     "amplitude_vs_V": ("amplitude of δx (µm)", 1e6),
 }
 _X_LABEL = {
     "slip_velocity": ("time since slip onset τ (ms)", 1e3),
-    "friction_velocity": ("plate velocity ẋ (mm/s)", 1e3),
+    "friction_velocity": ("plate velocity dx/dt (mm/s)", 1e3),
     "period_vs_V": ("drive speed V (µm/s)", 1e6),
     "amplitude_vs_V": ("drive speed V (µm/s)", 1e6),
 }

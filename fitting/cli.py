@@ -27,6 +27,7 @@ SUBCOMMANDS = {
     "vc": "fitting._cli_sweep",
     "phase-diagram": "fitting._cli_sweep",
     "figures": "fitting._cli_figures",
+    "reproduce": "fitting._cli_reproduce",
 }
 
 

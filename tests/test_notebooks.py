@@ -1,6 +1,5 @@
 """Every notebook runs top to bottom in a fresh kernel (and is committed without outputs)."""
 
-import os
 from pathlib import Path
 
 import nbformat
@@ -21,11 +20,15 @@ def test_notebook_is_committed_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path, tmp_path, monkeypatch):
+def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.chdir(tmp_path)  # anything a notebook writes lands in a scratch folder
+    # The kernel runs in notebooks/, as it would for a user; the notebooks write only to
+    # temporary folders of their own.
+    before = sorted(p.name for p in path.parent.iterdir())
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}})
+    client = NotebookClient(
+        nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+    )
     client.execute()
     errors = [
         out
@@ -35,4 +38,4 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         if out.get("output_type") == "error"
     ]
     assert not errors
-    assert os.environ["MPLBACKEND"] == "Agg"
+    assert sorted(p.name for p in path.parent.iterdir()) == before
