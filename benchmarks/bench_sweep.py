@@ -134,8 +134,10 @@ _MILLION = textwrap.dedent(
     c = gf.sweep(gf.FrictionParams.paper(),
                  gf.Apparatus(k=np.array([134.7, 1077.0])[:, None], M=0.0109, V=V[None, :]),
                  progress=False)
+    hwm_kb = next(int(line.split()[1]) for line in open("/proc/self/status")
+                  if line.startswith("VmHWM:"))  # peak RSS of this process image
     print(json.dumps(dict(wall=time.perf_counter() - t0, ok=int((c.status == 0).sum()),
-                          rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+                          rss_mb=hwm_kb / 1024)))
     """
 )
 

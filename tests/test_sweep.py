@@ -115,7 +115,7 @@ def test_progress_bar_goes_to_stderr_only_when_slow(capsys):
 
 _MEMORY_SCRIPT = textwrap.dedent(
     """
-    import json, resource, sys, time
+    import json, sys, time
     import numpy as np
     import granfric as gf
     n = int(sys.argv[1])
@@ -123,9 +123,12 @@ _MEMORY_SCRIPT = textwrap.dedent(
     t = time.perf_counter()
     c = gf.sweep(gf.FrictionParams.paper(), gf.Apparatus(k=134.7, M=0.0109, V=V),
                  chunk_size=4096, progress=False)
+    # Peak RSS of this process image: VmHWM (ru_maxrss would carry over the high-water
+    # mark of the pytest process this one was forked from).
+    hwm_kb = next(int(line.split()[1]) for line in open("/proc/self/status")
+                  if line.startswith("VmHWM:"))
     print(json.dumps(dict(
-        seconds=time.perf_counter() - t, ok=int((c.status == 0).sum()),
-        rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)))
+        seconds=time.perf_counter() - t, ok=int((c.status == 0).sum()), rss_mb=hwm_kb / 1024)))
     """
 )
 
