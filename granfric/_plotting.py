@@ -26,7 +26,7 @@ REGIME_COLOURS = ("#3b6fb6", "#f2a93b", "#d9d9d9")
 FAILED_COLOUR = "#c0392b"
 
 #: V = V_c (1 − VC_OFFSET) is the last stick-slip point drawn on a transition curve.
-VC_OFFSET = 1e-6
+VC_OFFSET = 1e-5  # sweeps (rtol 1e-7) place the regime boundary to ~1e-6 of V_c
 
 
 class FigureExistsError(FileExistsError):
