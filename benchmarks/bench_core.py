@@ -50,7 +50,10 @@ from reference import reference_cycle  # noqa: E402
 M_PLATE = 0.0109  # kg
 K_VALUES = (134.7, 1077.0)  # N/m: the paper's Fig 2 and Fig 5 springs
 V_RANGE = (1e-6, 5e-3)  # m/s
-RTOL, ATOL = 1e-8, 1e-10  # exact solver, dimensionless
+# Exact solver, dimensionless: A1 at stick_slip_cycle's default, A2/A3 at gf.sweep's default
+# (scipy is run at the same tolerance as the granfric numbers it is compared with).
+RTOL, ATOL = 1e-8, 1e-10
+SWEEP_RTOL, SWEEP_ATOL = 1e-7, 1e-9
 
 SHARDED_MAX_CHUNK = 16384  # larger sharded chunks hung here (see README)
 
@@ -112,8 +115,10 @@ def cycle_exact(k, V, rtol=RTOL, atol=ATOL):
 def bench_single(repeats):
     section("A1  exact solver, single call (rtol 1e-8, atol 1e-10), after compile")
     f = jax.jit(cycle_exact)
-    cases = [("Fig 2: k=134.7 N/m, V=113.33 um/s", 134.7, 113.33e-6),
-             ("Fig 5: k=1077 N/m, V=5.67 mm/s", 1077.0, 5.67e-3)]
+    cases = [
+        ("Fig 2: k=134.7 N/m, V=113.33 um/s", 134.7, 113.33e-6),
+        ("Fig 5: k=1077 N/m, V=5.67 mm/s", 1077.0, 5.67e-3),
+    ]
     compile_s, _ = first_call(lambda: jax.block_until_ready(f(134.7, 113.33e-6)))
     row("compile + first call (jax.jit wrapper)", f"{compile_s:.2f} s")
     results = {}
@@ -121,19 +126,29 @@ def bench_single(repeats):
         args = (jnp.asarray(k), jnp.asarray(V))
         jax.block_until_ready(f(*args))
         med, _ = timed(lambda: jax.block_until_ready(f(*args)), repeats)
-        row(f"{name}, jax.jit(...) per call (median of {repeats})", fmt_ms(med),
-            "req <= 1 ms", verdict(med <= REQ_SINGLE_S))
+        row(
+            f"{name}, jax.jit(...) per call (median of {repeats})",
+            fmt_ms(med),
+            "req <= 1 ms",
+            verdict(med <= REQ_SINGLE_S),
+        )
         results[name] = med
     # Direct call of the public function (eqx.filter_jit, Python-side dispatch included).
     app = gf.Apparatus(k=134.7, M=M_PLATE, V=113.33e-6)
     compile_direct, _ = first_call(
-        lambda: jax.block_until_ready(gf.stick_slip_cycle(PARAMS, app, rtol=RTOL, atol=ATOL)))
+        lambda: jax.block_until_ready(gf.stick_slip_cycle(PARAMS, app, rtol=RTOL, atol=ATOL))
+    )
     med, _ = timed(
         lambda: jax.block_until_ready(gf.stick_slip_cycle(PARAMS, app, rtol=RTOL, atol=ATOL)),
-        repeats)
+        repeats,
+    )
     row("compile + first call (gf.stick_slip_cycle direct)", f"{compile_direct:.2f} s")
-    row(f"Fig 2, gf.stick_slip_cycle direct per call (median of {repeats})", fmt_ms(med),
-        "req <= 1 ms", verdict(med <= REQ_SINGLE_S))
+    row(
+        f"Fig 2, gf.stick_slip_cycle direct per call (median of {repeats})",
+        fmt_ms(med),
+        "req <= 1 ms",
+        verdict(med <= REQ_SINGLE_S),
+    )
     return results[cases[0][0]]
 
 
@@ -167,11 +182,13 @@ def run_batch(fn, chunks, sync_each=False):
 
 def bench_throughput(n, chunk_sizes, repeats):
     devices = jax.devices()
-    section(f"A2  exact solver, vmapped throughput, {n} points "
-            f"(k in {K_VALUES} N/m x {n // 2} log-spaced V in [1e-6, 5e-3] m/s), "
-            f"{len(devices)} CPU devices")
+    section(
+        f"A2  exact solver, vmapped throughput, {n} points "
+        f"(k in {K_VALUES} N/m x {n // 2} log-spaced V in [1e-6, 5e-3] m/s), "
+        f"{len(devices)} CPU devices"
+    )
     ks, Vs = make_batch(n)
-    vmapped = jax.vmap(cycle_exact)
+    vmapped = jax.vmap(lambda k, V: cycle_exact(k, V, SWEEP_RTOL, SWEEP_ATOL))
 
     mesh = Mesh(np.asarray(devices), ("batch",))
     sharding = NamedSharding(mesh, P("batch"))
@@ -179,7 +196,7 @@ def bench_throughput(n, chunk_sizes, repeats):
     f_single = jax.jit(vmapped)
 
     def chunks_for(size, place):
-        return [(place(ks[i:i + size]), place(Vs[i:i + size])) for i in range(0, n, size)]
+        return [(place(ks[i : i + size]), place(Vs[i : i + size])) for i in range(0, n, size)]
 
     def per_device_chunks(size):
         # Each chunk split in contiguous halves, one half committed to each device; the
@@ -194,9 +211,13 @@ def bench_throughput(n, chunk_sizes, repeats):
 
     modes = {
         "sharded jit (NamedSharding, P('batch'))": (
-            f_sharded, lambda size: chunks_for(size, lambda x: jax.device_put(x, sharding))),
+            f_sharded,
+            lambda size: chunks_for(size, lambda x: jax.device_put(x, sharding)),
+        ),
         "single device (unsharded)": (
-            f_single, lambda size: chunks_for(size, lambda x: jax.device_put(x, devices[0]))),
+            f_single,
+            lambda size: chunks_for(size, lambda x: jax.device_put(x, devices[0])),
+        ),
     }
     if len(devices) > 1:
         modes["per-device async (one half per device)"] = (f_single, per_device_chunks)
@@ -216,23 +237,32 @@ def bench_throughput(n, chunk_sizes, repeats):
             compile_s, outs = first_call(lambda: run_batch(fn, chunks[:1], sync))
             med, _ = timed(lambda: run_batch(fn, chunks, sync), repeats)
             rate = n / med
-            row(f"{mode}, chunk {size}: batch time (median of {repeats})",
+            row(
+                f"{mode}, chunk {size}: batch time (median of {repeats})",
                 f"{med:.3f} s = {fmt_rate(rate)}  [compile+first {compile_s:.1f} s]",
-                "req >= 50,000/s", verdict(rate >= REQ_THROUGHPUT))
+                "req >= 50,000/s",
+                verdict(rate >= REQ_THROUGHPUT),
+            )
             if mode not in best or rate > best[mode][0]:
                 best[mode] = (rate, size)
             if result_full is None and mode.startswith("sharded"):
                 outs = run_batch(fn, chunks, sync)
-                result_full = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]),
-                                           *outs)
+                result_full = jax.tree.map(
+                    lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *outs
+                )
     for mode, (rate, size) in best.items():
-        row(f"best {mode}", f"{fmt_rate(rate)} at chunk {size}",
-            "req >= 50,000/s", verdict(rate >= REQ_THROUGHPUT))
+        row(
+            f"best {mode}",
+            f"{fmt_rate(rate)} at chunk {size}",
+            "req >= 50,000/s",
+            verdict(rate >= REQ_THROUGHPUT),
+        )
 
     # Sanity of the batch: every point solved, regimes as expected.
     status = result_full.status
-    regimes = {gf.REGIMES[c]: int(np.sum((result_full.regime_code == c) & (status == 0)))
-               for c in range(3)}
+    regimes = {
+        gf.REGIMES[c]: int(np.sum((result_full.regime_code == c) & (status == 0))) for c in range(3)
+    }
     row("batch: status ok / total", f"{int(np.sum(status == 0))} / {n}")
     row("batch: regimes", ", ".join(f"{k} {v}" for k, v in regimes.items()))
 
@@ -247,8 +277,13 @@ def bench_throughput(n, chunk_sizes, repeats):
         fn, _ = modes[mode]
         size = best[mode][1]
         if mode.startswith("sharded"):
-            chunks = [(jax.device_put(ks_s[i:i + size], sharding),
-                       jax.device_put(Vs_s[i:i + size], sharding)) for i in range(0, n, size)]
+            chunks = [
+                (
+                    jax.device_put(ks_s[i : i + size], sharding),
+                    jax.device_put(Vs_s[i : i + size], sharding),
+                )
+                for i in range(0, n, size)
+            ]
         else:
             chunks = []
             for i in range(0, n, size):
@@ -260,8 +295,12 @@ def bench_throughput(n, chunk_sizes, repeats):
         run_batch(fn, chunks[: len(devices)], sync)
         med, _ = timed(lambda: run_batch(fn, chunks, sync), repeats)
         shuffled[mode] = n / med
-        row(f"{mode}, chunk {size}, points shuffled", fmt_rate(n / med),
-            "req >= 50,000/s", verdict(n / med >= REQ_THROUGHPUT))
+        row(
+            f"{mode}, chunk {size}, points shuffled",
+            fmt_rate(n / med),
+            "req >= 50,000/s",
+            verdict(n / med >= REQ_THROUGHPUT),
+        )
     best_rate = max(r for r, _ in best.values())
     return best_rate, (ks, Vs, result_full)
 
@@ -272,11 +311,24 @@ def bench_throughput(n, chunk_sizes, repeats):
 
 def bench_scipy(batch, n_points, granfric_rate, granfric_single):
     ks, Vs, res = batch
-    section(f"A3  scipy reference (tests/reference.py, DOP853), {n_points} random points of the A2 batch")
+    section(
+        f"A3  scipy reference (tests/reference.py, DOP853), {n_points} random points of the A2 batch"
+    )
     idx = np.random.default_rng(0).choice(len(ks), size=n_points, replace=False)
     p = PARAMS
-    args = [(float(p.alpha), float(p.b), float(p.F0), float(p.F1), float(p.n), float(ks[i]), M_PLATE,
-             float(Vs[i])) for i in idx]
+    args = [
+        (
+            float(p.alpha),
+            float(p.b),
+            float(p.F0),
+            float(p.F1),
+            float(p.n),
+            float(ks[i]),
+            M_PLATE,
+            float(Vs[i]),
+        )
+        for i in idx
+    ]
 
     def run(rtol, atol):
         times, outs = [], []
@@ -286,16 +338,21 @@ def bench_scipy(batch, n_points, granfric_rate, granfric_single):
             times.append(time.perf_counter() - t0)
         return np.asarray(times), outs
 
-    times, same_tol = run(RTOL, ATOL)
+    times, same_tol = run(SWEEP_RTOL, SWEEP_ATOL)
     per_point_med = float(np.median(times))
     rate = len(times) / float(np.sum(times))
-    row("scipy reference_cycle(rtol=1e-8, atol=1e-10), per point (median)", fmt_ms(per_point_med))
+    row(
+        f"scipy reference_cycle(rtol={SWEEP_RTOL:g}, atol={SWEEP_ATOL:g}), per point (median)",
+        fmt_ms(per_point_med),
+    )
     row("scipy throughput (1 core, sum over the subset)", fmt_rate(rate))
     row("speed-up, granfric best vmapped / scipy throughput", f"{granfric_rate / rate:.1f} x")
-    row("speed-up, scipy per point / granfric single call (Fig 2)",
-        f"{per_point_med / granfric_single:.1f} x")
+    row(
+        "speed-up, scipy per point / granfric single call (Fig 2, granfric at rtol 1e-8)",
+        f"{per_point_med / granfric_single:.1f} x",
+    )
 
-    # Accuracy: both at 1e-8 against the reference at its default (rtol 1e-12, atol 1e-15).
+    # Accuracy: both at the sweep tolerance against the reference at rtol 1e-12, atol 1e-15.
     _, truth = run(1e-12, 1e-15)
     out = {}
     for name in ("period", "amplitude", "v_max", "slip_duration"):
@@ -304,8 +361,10 @@ def bench_scipy(batch, n_points, granfric_rate, granfric_single):
         s = np.asarray([o[name] for o in same_tol])
         out[name] = (np.max(np.abs(g / want - 1)), np.max(np.abs(s / want - 1)))
     for name, (eg, es) in out.items():
-        row(f"max rel. error of {name} vs reference@1e-12: granfric@1e-8 | scipy@1e-8",
-            f"{eg:.2e} | {es:.2e}")
+        row(
+            f"max rel. error of {name} vs reference@1e-12: granfric | scipy @{SWEEP_RTOL:g}",
+            f"{eg:.2e} | {es:.2e}",
+        )
     return rate
 
 
@@ -314,18 +373,29 @@ def bench_scipy(batch, n_points, granfric_rate, granfric_single):
 
 
 def bench_smooth(repeats):
-    section("A4  smoothed model, Fig-2 case, smooth_cycle(n_cycles=5, eps=1e-4, rtol 1e-8, atol 1e-10)")
+    section(
+        "A4  smoothed model, Fig-2 case, smooth_cycle(n_cycles=5, eps=1e-4, rtol 1e-8, atol 1e-10)"
+    )
     app = gf.Apparatus.paper_fig2()
     exact = gf.stick_slip_cycle(PARAMS, app, rtol=1e-12, atol=1e-14)
     out = {}
-    for name, solver, reps in (("Tsit5 (explicit, default)", diffrax.Tsit5(), repeats),
-                               ("Kvaerno5 (implicit)", diffrax.Kvaerno5(), max(3, repeats // 4))):
+    for name, solver, reps in (
+        ("Tsit5 (explicit, default)", diffrax.Tsit5(), repeats),
+        ("Kvaerno5 (implicit)", diffrax.Kvaerno5(), max(3, repeats // 4)),
+    ):
         f = jax.jit(lambda p, a, solver=solver: gf.smooth_cycle(p, a, n_cycles=5, solver=solver))
         compile_s, c = first_call(lambda: jax.block_until_ready(f(PARAMS, app)))
         med, _ = timed(lambda: jax.block_until_ready(f(PARAMS, app)), reps)
 
-        opts = _smooth.SmoothOptions(gf.DEFAULT_SMOOTHING, gf.DEFAULT_RELAXATION, solver, 1e-8,
-                                     1e-10, 16384, diffrax.RecursiveCheckpointAdjoint())
+        opts = _smooth.SmoothOptions(
+            gf.DEFAULT_SMOOTHING,
+            gf.DEFAULT_RELAXATION,
+            solver,
+            1e-8,
+            1e-10,
+            16384,
+            diffrax.RecursiveCheckpointAdjoint(),
+        )
 
         @jax.jit
         def stats(p, a):
@@ -337,25 +407,39 @@ def bench_smooth(repeats):
         st = {k: int(v) for k, v in stats(PARAMS, app).items()}
         row(f"{name}: compile + first call", f"{compile_s:.2f} s")
         if name.startswith("Tsit5"):
-            row(f"{name}: time per run (median of {reps})", fmt_ms(med), "req <= 50 ms",
-                verdict(med <= REQ_SMOOTH_S))
+            row(
+                f"{name}: time per run (median of {reps})",
+                fmt_ms(med),
+                "req <= 50 ms",
+                verdict(med <= REQ_SMOOTH_S),
+            )
         else:  # the requirement is on the default solver; this is the comparison
             row(f"{name}: time per run (median of {reps})", fmt_ms(med), "(comparison)")
-        row(f"{name}: solver steps", f"{st['num_steps']} ({st['num_accepted_steps']} accepted, "
-            f"{st['num_rejected_steps']} rejected)")
-        row(f"{name}: period rel. error vs exact",
-            f"{abs(float(c.period) / float(exact.period) - 1):.2e}")
+        row(
+            f"{name}: solver steps",
+            f"{st['num_steps']} ({st['num_accepted_steps']} accepted, "
+            f"{st['num_rejected_steps']} rejected)",
+        )
+        row(
+            f"{name}: period rel. error vs exact",
+            f"{abs(float(c.period) / float(exact.period) - 1):.2e}",
+        )
         out[name] = (med, st)
     (t_e, s_e), (t_i, s_i) = out.values()
-    row("Kvaerno5 / Tsit5", f"time {t_i / t_e:.1f} x, steps {s_i['num_steps'] / s_e['num_steps']:.1f} x")
+    row(
+        "Kvaerno5 / Tsit5",
+        f"time {t_i / t_e:.1f} x, steps {s_i['num_steps'] / s_e['num_steps']:.1f} x",
+    )
     return out
 
 
 def print_table():
     print("\n" + "=" * 100)
     print("granfric core benchmark summary")
-    print(f"jax {jax.__version__}, diffrax {diffrax.__version__}, {len(jax.devices())} XLA CPU devices, "
-          f"{os.cpu_count()} cores, load avg at end {os.getloadavg()[0]:.2f}")
+    print(
+        f"jax {jax.__version__}, diffrax {diffrax.__version__}, {len(jax.devices())} XLA CPU devices, "
+        f"{os.cpu_count()} cores, load avg at end {os.getloadavg()[0]:.2f}"
+    )
     w1 = max(len(r[0]) for r in ROWS if r[1] is not None)
     w2 = max(len(r[1]) for r in ROWS if r[1] is not None)
     for label, value, req, ver in ROWS:
@@ -366,10 +450,14 @@ def print_table():
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true", help="small batch, few repeats")
     ap.add_argument("--n", type=int, default=None, help="batch size for A2 (default 2^16)")
-    ap.add_argument("--scipy-points", type=int, default=None, help="subset size for A3 (default 100)")
+    ap.add_argument(
+        "--scipy-points", type=int, default=None, help="subset size for A3 (default 100)"
+    )
     args = ap.parse_args()
     n = args.n or (2**13 if args.quick else 2**16)
     chunk_sizes = (1024, 4096) if args.quick else (1024, 4096, 16384, 65536)

@@ -24,8 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 def bench_process():
     exe = Path(sys.executable).with_name("granfric")
     t = time.perf_counter()
-    proc = subprocess.run([str(exe), "fit", str(ROOT / "data/synthetic"), "--json", "--quiet"],
-                          capture_output=True, text=True, check=True)
+    proc = subprocess.run(
+        [str(exe), "fit", str(ROOT / "data/synthetic"), "--json", "--quiet"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     elapsed = time.perf_counter() - t
     report = json.loads(proc.stdout)
     return elapsed, report
@@ -63,19 +67,27 @@ def bench_gradient(repeats=20):
 def main():
     elapsed, report = bench_process()
     paper = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22)
-    print(f"whole process: granfric fit data/synthetic --json: {elapsed:.1f} s "
-          f"(requirement < 60 s) {'PASS' if elapsed < 60 else 'FAIL'}")
+    print(
+        f"whole process: granfric fit data/synthetic --json: {elapsed:.1f} s "
+        f"(requirement < 60 s) {'PASS' if elapsed < 60 else 'FAIL'}"
+    )
     for name, value in report["params"].items():
         err = report["stderr"][name]
-        print(f"  {name:<6} {value:.6g} ± {err:.2g}  (true {paper[name]}, "
-              f"{100 * (value / paper[name] - 1):+.2f} %)")
-    print(f"  converged {report['converged']}, {report['iterations']} iterations, "
-          f"{report['n_points']} points")
+        print(
+            f"  {name:<6} {value:.6g} ± {err:.2g}  (true {paper[name]}, "
+            f"{100 * (value / paper[name] - 1):+.2f} %)"
+        )
+    print(
+        f"  converged {report['converged']}, {report['iterations']} iterations, "
+        f"{report['n_points']} points"
+    )
     t_loss, t_grad, n_theta = bench_gradient()
     ratio = t_grad / t_loss
-    print(f"loss alone: {1e3 * t_loss:.1f} ms; loss and gradient ({n_theta} columns, forward "
-          f"mode): {1e3 * t_grad:.1f} ms; ratio {ratio:.2f} (requirement <= 5) "
-          f"{'PASS' if ratio <= 5 else 'FAIL'}")
+    print(
+        f"loss alone: {1e3 * t_loss:.1f} ms; loss and gradient ({n_theta} columns, forward "
+        f"mode): {1e3 * t_grad:.1f} ms; ratio {ratio:.2f} (requirement <= 5) "
+        f"{'PASS' if ratio <= 5 else 'FAIL'}"
+    )
 
 
 if __name__ == "__main__":

@@ -71,11 +71,20 @@ def apparatus(k, V):
 
 # --- observables -------------------------------------------------------------------------
 
-_smooth = jax.jit(lambda k, V, eps: gf.smooth_cycle(
-    PARAMS, apparatus(k, V), n_cycles=N_CYCLES, smoothing=eps, rtol=SMOOTH_RTOL,
-    atol=SMOOTH_ATOL, max_steps=MAX_STEPS))
-_exact = jax.jit(lambda k, V: gf.stick_slip_cycle(
-    PARAMS, apparatus(k, V), rtol=EXACT_RTOL, atol=EXACT_ATOL))
+_smooth = jax.jit(
+    lambda k, V, eps: gf.smooth_cycle(
+        PARAMS,
+        apparatus(k, V),
+        n_cycles=N_CYCLES,
+        smoothing=eps,
+        rtol=SMOOTH_RTOL,
+        atol=SMOOTH_ATOL,
+        max_steps=MAX_STEPS,
+    )
+)
+_exact = jax.jit(
+    lambda k, V: gf.stick_slip_cycle(PARAMS, apparatus(k, V), rtol=EXACT_RTOL, atol=EXACT_ATOL)
+)
 
 
 def observables(eps_list):
@@ -94,8 +103,11 @@ def observables(eps_list):
                 r[o] = float(getattr(c, o))
                 r["err_" + o] = abs(r[o] / exact[o] - 1.0)
             rows.append(r)
-            log(f"  {key} eps={eps:.0e} status={r['status']} " + " ".join(
-                f"{o}={r['err_' + o]:.2e}" for o in OBS) + f" ({dt:.1f} s)")
+            log(
+                f"  {key} eps={eps:.0e} status={r['status']} "
+                + " ".join(f"{o}={r['err_' + o]:.2e}" for o in OBS)
+                + f" ({dt:.1f} s)"
+            )
         out[key] = {"label": label, "k": k, "V": V, "exact": exact, "rows": rows}
     return out
 
@@ -115,9 +127,17 @@ def _interp(t, x, tq):
     return np.interp(tq, t, x)
 
 
-_simulate = jax.jit(lambda k, V, eps, ts: gf.simulate_smooth(
-    PARAMS, apparatus(k, V), ts, smoothing=eps, rtol=SMOOTH_RTOL, atol=SMOOTH_ATOL,
-    max_steps=MAX_STEPS))
+_simulate = jax.jit(
+    lambda k, V, eps, ts: gf.simulate_smooth(
+        PARAMS,
+        apparatus(k, V),
+        ts,
+        smoothing=eps,
+        rtol=SMOOTH_RTOL,
+        atol=SMOOTH_ATOL,
+        max_steps=MAX_STEPS,
+    )
+)
 
 
 def creep(key, eps, period):
@@ -149,8 +169,9 @@ def creep(key, eps, period):
         stick_time=float(t_on_next - t_rs),
         samples_in_stick=int(np.sum(in_stick)),
         v_min_in_stick=float(np.min(v[in_stick])),
-        estimate_eta_tc=float(eta * gf.DEFAULT_RELAXATION * PARAMS.F_max * app.M * app.g
-                              / (k * V)),  # η t_c, m
+        estimate_eta_tc=float(
+            eta * gf.DEFAULT_RELAXATION * PARAMS.F_max * app.M * app.g / (k * V)
+        ),  # η t_c, m
     )
 
 
@@ -162,9 +183,11 @@ def creep_all(obs, eps_list):
         for eps in eps_list:
             r = creep(key, eps, period)
             rows.append(r)
-            log(f"  creep {key} eps={eps:.0e}: {r['stick_creep']:.3e} m over a stick, slip "
+            log(
+                f"  creep {key} eps={eps:.0e}: {r['stick_creep']:.3e} m over a stick, slip "
                 f"{r['slip_distance']:.3e} m, fraction {r['fraction']:.2e} "
-                f"(eta*t_c estimate {r['estimate_eta_tc']:.2e} m)")
+                f"(eta*t_c estimate {r['estimate_eta_tc']:.2e} m)"
+            )
         out[key] = rows
     return out
 
@@ -178,6 +201,7 @@ def _theta_fn(cycle_fn):
         p = gf.FrictionParams(alpha=alpha, b=b, F0=PARAMS.F0, F1=F1, n=PARAMS.n)
         c = cycle_fn(p, gf.Apparatus(k=k, M=M, V=V))
         return jnp.stack([c.period, c.amplitude])
+
     return f
 
 
@@ -185,28 +209,52 @@ def gradients(eps_list):
     _, k, V = CASES["fig2"]
     theta = jnp.asarray([float(PARAMS.alpha), float(PARAMS.b), float(PARAMS.F1), k, M_PLATE, V])
     t0 = time.perf_counter()
-    J_exact = np.asarray(jax.jit(jax.jacrev(_theta_fn(
-        lambda p, a: gf.stick_slip_cycle(p, a, rtol=EXACT_RTOL, atol=EXACT_ATOL))))(theta))
+    J_exact = np.asarray(
+        jax.jit(
+            jax.jacrev(
+                _theta_fn(lambda p, a: gf.stick_slip_cycle(p, a, rtol=EXACT_RTOL, atol=EXACT_ATOL))
+            )
+        )(theta)
+    )
     log(f"  exact jacobian ({time.perf_counter() - t0:.1f} s)")
 
     @jax.jit
     def J_smooth(theta, eps):
-        return jax.jacrev(_theta_fn(lambda p, a: gf.smooth_cycle(
-            p, a, n_cycles=N_CYCLES, smoothing=eps, rtol=SMOOTH_RTOL, atol=SMOOTH_ATOL,
-            max_steps=MAX_STEPS)))(theta)
+        return jax.jacrev(
+            _theta_fn(
+                lambda p, a: gf.smooth_cycle(
+                    p,
+                    a,
+                    n_cycles=N_CYCLES,
+                    smoothing=eps,
+                    rtol=SMOOTH_RTOL,
+                    atol=SMOOTH_ATOL,
+                    max_steps=MAX_STEPS,
+                )
+            )
+        )(theta)
 
     rows = []
     for eps in eps_list:
         t0 = time.perf_counter()
         J = np.asarray(J_smooth(theta, jnp.asarray(eps)))
         err = np.abs(J / J_exact - 1.0)
-        rows.append({"eps": eps, "seconds": time.perf_counter() - t0,
-                     "period": dict(zip(GRAD_NAMES, map(float, err[0]))),
-                     "amplitude": dict(zip(GRAD_NAMES, map(float, err[1])))})
-        log(f"  grad eps={eps:.0e}: period {np.array2string(err[0], precision=2)} amplitude "
-            f"{np.array2string(err[1], precision=2)} ({rows[-1]['seconds']:.1f} s)")
-    exact = {"period": dict(zip(GRAD_NAMES, map(float, J_exact[0]))),
-             "amplitude": dict(zip(GRAD_NAMES, map(float, J_exact[1])))}
+        rows.append(
+            {
+                "eps": eps,
+                "seconds": time.perf_counter() - t0,
+                "period": dict(zip(GRAD_NAMES, map(float, err[0]))),
+                "amplitude": dict(zip(GRAD_NAMES, map(float, err[1]))),
+            }
+        )
+        log(
+            f"  grad eps={eps:.0e}: period {np.array2string(err[0], precision=2)} amplitude "
+            f"{np.array2string(err[1], precision=2)} ({rows[-1]['seconds']:.1f} s)"
+        )
+    exact = {
+        "period": dict(zip(GRAD_NAMES, map(float, J_exact[0]))),
+        "amplitude": dict(zip(GRAD_NAMES, map(float, J_exact[1]))),
+    }
     return {"exact": exact, "rows": rows}
 
 
@@ -218,51 +266,77 @@ def _e(x):
 
 
 def markdown(res):
-    lines = [BEGIN, "",
-             "_Generated by `python benchmarks/smoothing_convergence.py` "
-             f"({res['meta']['date']}, jax {res['meta']['jax']}); do not edit by hand._", ""]
-    lines += ["Smoothed: `smooth_cycle(n_cycles=5, rtol=1e-10, atol=1e-12)`; exact: "
-              "`stick_slip_cycle(rtol=1e-12, atol=1e-14)`. Relative errors |smooth/exact − 1|. "
-              "Creep: plate displacement over the last full stick / displacement over the slip "
-              "before it (`simulate_smooth`, 200,001 samples, stick from v↓η to v↑η).", ""]
+    lines = [
+        BEGIN,
+        "",
+        "_Generated by `python benchmarks/smoothing_convergence.py` "
+        f"({res['meta']['date']}, jax {res['meta']['jax']}); do not edit by hand._",
+        "",
+    ]
+    lines += [
+        "Smoothed: `smooth_cycle(n_cycles=5, rtol=1e-10, atol=1e-12)`; exact: "
+        "`stick_slip_cycle(rtol=1e-12, atol=1e-14)`. Relative errors |smooth/exact − 1|. "
+        "Creep: plate displacement over the last full stick / displacement over the slip "
+        "before it (`simulate_smooth`, 200,001 samples, stick from v↓η to v↑η).",
+        "",
+    ]
     for key, case in res["observables"].items():
         ex = case["exact"]
-        lines += [f"#### {case['label']} (exact: {ex['regime']}, T = {ex['period']:.6g} s, "
-                  f"amplitude = {ex['amplitude']:.6g} m)", "",
-                  "| ε | period | amplitude | v_max | slip duration | creep / slip | status |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [
+            f"#### {case['label']} (exact: {ex['regime']}, T = {ex['period']:.6g} s, "
+            f"amplitude = {ex['amplitude']:.6g} m)",
+            "",
+            "| ε | period | amplitude | v_max | slip duration | creep / slip | status |",
+            "|---|---|---|---|---|---|---|",
+        ]
         creep_by_eps = {r["eps"]: r for r in res["creep"].get(key, [])}
         for r in case["rows"]:
             cr = creep_by_eps.get(r["eps"])
             default = " (default)" if r["eps"] == gf.DEFAULT_SMOOTHING else ""
-            lines.append(f"| {r['eps']:.0e}{default} | {_e(r['err_period'])} | "
-                         f"{_e(r['err_amplitude'])} | {_e(r['err_v_max'])} | "
-                         f"{_e(r['err_slip_duration'])} | {_e(cr['fraction']) if cr else '—'} | "
-                         f"{r['status']} |")
+            lines.append(
+                f"| {r['eps']:.0e}{default} | {_e(r['err_period'])} | "
+                f"{_e(r['err_amplitude'])} | {_e(r['err_v_max'])} | "
+                f"{_e(r['err_slip_duration'])} | {_e(cr['fraction']) if cr else '—'} | "
+                f"{r['status']} |"
+            )
         lines.append("")
-    lines += ["#### Spurious creep at the default scale ε = 1e-4 (requirement ≤ 1e-3 of the slip distance)",
-              "", "| case | creep per stick (m) | slip distance (m) | fraction | estimate η t_c (m) | verdict |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "#### Spurious creep at the default scale ε = 1e-4 (requirement ≤ 1e-3 of the slip distance)",
+        "",
+        "| case | creep per stick (m) | slip distance (m) | fraction | estimate η t_c (m) | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
     for key, rows in res["creep"].items():
         for r in rows:
             if r["eps"] == gf.DEFAULT_SMOOTHING:
                 ok = "PASS" if abs(r["fraction"]) <= REQ_CREEP else "FAIL"
-                lines.append(f"| {CASES[key][0]} | {r['stick_creep']:.3e} | {r['slip_distance']:.3e} "
-                             f"| {r['fraction']:.2e} | {r['estimate_eta_tc']:.2e} | {ok} |")
+                lines.append(
+                    f"| {CASES[key][0]} | {r['stick_creep']:.3e} | {r['slip_distance']:.3e} "
+                    f"| {r['fraction']:.2e} | {r['estimate_eta_tc']:.2e} | {ok} |"
+                )
     lines.append("")
     if res.get("gradients"):
         g = res["gradients"]
         for obs in ("period", "amplitude"):
-            lines += [f"#### Gradient of the {obs}, Fig 2: relative error of d({obs})/dθ "
-                      "(`jax.jacrev` of smooth_cycle vs of stick_slip_cycle)", "",
-                      "| ε | " + " | ".join(GRAD_NAMES) + " |",
-                      "|---|" + "---|" * len(GRAD_NAMES),
-                      "| exact value | " + " | ".join(f"{g['exact'][obs][n]:.4g}" for n in GRAD_NAMES) + " |"]
+            lines += [
+                f"#### Gradient of the {obs}, Fig 2: relative error of d({obs})/dθ "
+                "(`jax.jacrev` of smooth_cycle vs of stick_slip_cycle)",
+                "",
+                "| ε | " + " | ".join(GRAD_NAMES) + " |",
+                "|---|" + "---|" * len(GRAD_NAMES),
+                "| exact value | "
+                + " | ".join(f"{g['exact'][obs][n]:.4g}" for n in GRAD_NAMES)
+                + " |",
+            ]
             for r in g["rows"]:
-                lines.append(f"| {r['eps']:.0e} | " + " | ".join(_e(r[obs][n]) for n in GRAD_NAMES) + " |")
+                lines.append(
+                    f"| {r['eps']:.0e} | " + " | ".join(_e(r[obs][n]) for n in GRAD_NAMES) + " |"
+                )
             lines.append("")
-        lines.append("Units of the exact values: SI (s or m per unit of α [1/s], b [kg/s], F1 [Mg], "
-                     "k [N/m], M [kg], V [m/s]).")
+        lines.append(
+            "Units of the exact values: SI (s or m per unit of α [1/s], b [kg/s], F1 [Mg], "
+            "k [N/m], M [kg], V [m/s])."
+        )
         lines.append("")
     lines.append(END)
     return "\n".join(lines)
@@ -308,12 +382,21 @@ def plot(res):
     for ax, (key, case) in zip(axes, res["observables"].items()):
         eps = np.asarray([r["eps"] for r in case["rows"]])
         for o in OBS:
-            ax.loglog(eps, [max(r["err_" + o], 1e-17) for r in case["rows"]],
-                      marker=markers[o], label=o.replace("_", " "))
+            ax.loglog(
+                eps,
+                [max(r["err_" + o], 1e-17) for r in case["rows"]],
+                marker=markers[o],
+                label=o.replace("_", " "),
+            )
         cr = res["creep"].get(key, [])
         if cr:
-            ax.loglog([r["eps"] for r in cr], [abs(r["fraction"]) for r in cr], "k--", marker="x",
-                      label="creep / slip distance")
+            ax.loglog(
+                [r["eps"] for r in cr],
+                [abs(r["fraction"]) for r in cr],
+                "k--",
+                marker="x",
+                label="creep / slip distance",
+            )
         ax.loglog(eps, eps, ":", color="grey", label="∝ ε (reference slope)")
         ax.axvline(gf.DEFAULT_SMOOTHING, color="grey", lw=0.8, alpha=0.6)
         ax.set_title(case["label"], fontsize=10)
@@ -326,16 +409,25 @@ def plot(res):
         eps = [r["eps"] for r in g]
         for obs, ls in (("period", "-"), ("amplitude", "--")):
             for i, n in enumerate(GRAD_NAMES):
-                ax.loglog(eps, [max(r[obs][n], 1e-17) for r in g], ls, marker=".", color=f"C{i}",
-                          label=f"d{obs[0].upper()}/d{n}" if obs == "period" else None)
+                ax.loglog(
+                    eps,
+                    [max(r[obs][n], 1e-17) for r in g],
+                    ls,
+                    marker=".",
+                    color=f"C{i}",
+                    label=f"d{obs[0].upper()}/d{n}" if obs == "period" else None,
+                )
         ax.loglog(eps, eps, ":", color="grey")
         ax.set_title("Fig 2 gradients (solid: period, dashed: amplitude)", fontsize=10)
         ax.set_xlabel("smoothing scale ε")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=7, loc="lower right", ncol=2)
     axes[0].legend(fontsize=8, loc="lower right")
-    fig.suptitle("granfric smoothed model: convergence to the exact stick-slip cycle "
-                 "(vertical line: default ε = 1e-4)", fontsize=11)
+    fig.suptitle(
+        "granfric smoothed model: convergence to the exact stick-slip cycle "
+        "(vertical line: default ε = 1e-4)",
+        fontsize=11,
+    )
     fig.tight_layout()
     fd, tmp = tempfile.mkstemp(dir=PNG.parent, prefix=PNG.name + ".", suffix=".png")
     os.close(fd)
@@ -345,7 +437,9 @@ def plot(res):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--plot-only", action="store_true", help="redraw PNG and tables from the JSON")
     ap.add_argument("--no-grad", action="store_true")
@@ -363,9 +457,16 @@ def main():
         if not (args.quick or args.no_grad):
             log("gradients (Fig 2):")
             grads = gradients(EPS_GRAD)
-        res = {"meta": {"date": time.strftime("%Y-%m-%d"), "jax": jax.__version__,
-                        "seconds": time.perf_counter() - t0},
-               "observables": obs, "creep": cr, "gradients": grads}
+        res = {
+            "meta": {
+                "date": time.strftime("%Y-%m-%d"),
+                "jax": jax.__version__,
+                "seconds": time.perf_counter() - t0,
+            },
+            "observables": obs,
+            "creep": cr,
+            "gradients": grads,
+        }
         atomic_write(JSON, json.dumps(res, indent=1))
     write_doc(res)
     plot(res)

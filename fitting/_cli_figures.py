@@ -7,8 +7,13 @@ from pathlib import Path
 
 from .cli import UsageError, add_model_flags
 
-FIGURE_NAMES = ("fig2_stick_slip", "fig3_slip_velocity", "fig4_friction_loop", "fig5_transition",
-                "fig6_amplitude_period")
+FIGURE_NAMES = (
+    "fig2_stick_slip",
+    "fig3_slip_velocity",
+    "fig4_friction_loop",
+    "fig5_transition",
+    "fig6_amplitude_period",
+)
 
 
 def add_parser(sub) -> None:
@@ -45,8 +50,14 @@ def _fig6(params, data=None):
         amp_ax, period_ax = fig.axes[0], fig.axes[1]
         for ax, key, scale in ((amp_ax, "amplitude", 1e6), (period_ax, "period", 1.0)):
             for x, y, label in data.get(key, ()):
-                ax.plot(np.asarray(x) * _v_scale(ax), np.asarray(y) * _y_scale(ax, scale), "o",
-                        ms=3, mfc="none", label=label)
+                ax.plot(
+                    np.asarray(x) * _v_scale(ax),
+                    np.asarray(y) * _y_scale(ax, scale),
+                    "o",
+                    ms=3,
+                    mfc="none",
+                    label=label,
+                )
             if data.get(key):
                 ax.legend(fontsize=7)
     return fig
@@ -70,8 +81,17 @@ def _y_scale(ax, default):
     return default
 
 
-def draw_figures(params, out: Path, *, formats=("png", "pdf"), force=False, tag="", overlays=None,
-                 fig6_data=None, log=print) -> list[Path]:
+def draw_figures(
+    params,
+    out: Path,
+    *,
+    formats=("png", "pdf"),
+    force=False,
+    tag="",
+    overlays=None,
+    fig6_data=None,
+    log=print,
+) -> list[Path]:
     """Draw Figs 2-6 for ``params`` into ``out`` (measured curves overlaid where given);
     returns the written files."""
     import matplotlib
@@ -100,7 +120,9 @@ def draw_figures(params, out: Path, *, formats=("png", "pdf"), force=False, tag=
         finally:
             plt.close(fig)
         written.extend(Path(p) for p in paths)
-        log(f"  {name}{tag}: {', '.join(Path(p).name for p in paths)} ({time.perf_counter() - start:.1f} s)")
+        log(
+            f"  {name}{tag}: {', '.join(Path(p).name for p in paths)} ({time.perf_counter() - start:.1f} s)"
+        )
     return written
 
 

@@ -17,8 +17,11 @@ def add_parser(sub) -> None:
         "optionally n) to the curves of DATASET_DIR (docs/fitting.md).",
     )
     p.add_argument("dataset", metavar="DATASET_DIR")
-    p.add_argument("--free", default="alpha,b,F0,F1",
-                   help="comma-separated parameters to fit (from alpha,b,F0,F1,n)")
+    p.add_argument(
+        "--free",
+        default="alpha,b,F0,F1",
+        help="comma-separated parameters to fit (from alpha,b,F0,F1,n)",
+    )
     p.add_argument("--init", default="", help="start values, e.g. alpha=120,b=0.3 (SI / Mg)")
     p.add_argument("--method", choices=("exact", "smooth"), default="exact")
     p.add_argument("--optimizer", choices=("lm", "optimistix-lm", "adam-lbfgs"), default="lm")
@@ -27,8 +30,12 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations")
     p.add_argument("--max-steps", type=int, default=200, help="iterations per optimiser run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--out", default=None, metavar="RESULT_DIR",
-                   help="write report.json, provenance.json and a plot per curve")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="RESULT_DIR",
+        help="write report.json, provenance.json and a plot per curve",
+    )
     p.add_argument("--force", action="store_true", help="overwrite a non-empty RESULT_DIR")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(run=run)
@@ -103,9 +110,17 @@ def run(args) -> int:
     except ValueError as exc:
         raise UsageError(f"{_PROG}: error: {exc}") from None
     result = fit(
-        dataset, free, init, method=args.method, optimizer=args.optimizer, loss=args.loss,
-        starts=args.starts, seed=args.seed, max_steps=args.max_steps,
-        progress=not args.quiet, problem=problem,
+        dataset,
+        free,
+        init,
+        method=args.method,
+        optimizer=args.optimizer,
+        loss=args.loss,
+        starts=args.starts,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
+        problem=problem,
     )
     if out is not None:
         from ._report import write_report

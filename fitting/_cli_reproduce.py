@@ -13,8 +13,17 @@ import numpy as np
 from .cli import UsageError
 
 DEFAULT_DATA = Path("data") / "synthetic"
-PACKAGES = ("granfric", "jax", "jaxlib", "diffrax", "equinox", "optimistix", "optax", "numpy",
-            "matplotlib")
+PACKAGES = (
+    "granfric",
+    "jax",
+    "jaxlib",
+    "diffrax",
+    "equinox",
+    "optimistix",
+    "optax",
+    "numpy",
+    "matplotlib",
+)
 
 
 def add_parser(sub) -> None:
@@ -25,8 +34,12 @@ def add_parser(sub) -> None:
         "then write the paper's Figs 2-6 with the fitted and the paper's parameters, a figure "
         "of the fit, and report.json / report.md.",
     )
-    p.add_argument("--data", default=None, metavar="DATASET_DIR",
-                   help=f"dataset to fit (default: {DEFAULT_DATA})")
+    p.add_argument(
+        "--data",
+        default=None,
+        metavar="DATASET_DIR",
+        help=f"dataset to fit (default: {DEFAULT_DATA})",
+    )
     p.add_argument("--out", default="reproduce-out", metavar="DIR", help="output folder")
     p.add_argument("--force", action="store_true", help="reuse a non-empty output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -49,7 +62,7 @@ def _overlays(dataset, result, fitted):
 
     fig2, fig3, fig4, fig6 = {}, [], [], {"amplitude": [], "period": []}
     offsets = {n["file"]: n["value"] for n in result.nuisances if n["name"] == "t_offset"}
-    for i, c in enumerate(dataset.curves):
+    for c in dataset.curves:
         if c.kind == "slip_velocity":
             fig3.append((c.x, c.y, f"data: {Path(c.file).stem}"))
         elif c.kind == "friction_velocity":
@@ -57,15 +70,20 @@ def _overlays(dataset, result, fitted):
         elif c.kind in ("period_vs_V", "amplitude_vs_V"):
             key = "period" if c.kind == "period_vs_V" else "amplitude"
             fig6[key].append((c.x, c.y, f"data k = {c.k:g} N/m"))
-        elif c.kind in ("deflection_series", "position_series", "velocity_series") and abs(
-            c.k - 134.7
-        ) < 1 and c.V and abs(c.V - 113.33e-6) < 1e-7:
+        elif (
+            c.kind in ("deflection_series", "position_series", "velocity_series")
+            and abs(c.k - 134.7) < 1
+            and c.V
+            and abs(c.V - 113.33e-6) < 1e-7
+        ):
             # Fold onto one period of the fitted model, aligned by the fitted time origin.
             period = float(gf.stick_slip_cycle(fitted, gf.Apparatus(k=c.k, M=c.M, V=c.V)).period)
             shifted = c.x - offsets.get(c.file, 0.0)
             t = shifted % period
             order = np.argsort(t)
-            key = {"deflection_series": "dx", "position_series": "x", "velocity_series": "v"}[c.kind]
+            key = {"deflection_series": "dx", "position_series": "x", "velocity_series": "v"}[
+                c.kind
+            ]
             y = c.y
             if key == "x":  # the plate advances V T per cycle: undo it, then start at 0
                 y = y - c.V * period * np.floor(shifted / period)
@@ -97,8 +115,9 @@ def _fit_figure(problem, result, paper):
         xm, ym = problem.model_curve(result.theta, i)
         ax.plot(c.x * xs, c.y * ys, ".", ms=2.5, color="0.35", label="data")
         style = "o-" if c.kind in ("period_vs_V", "amplitude_vs_V") else "-"
-        ax.plot(np.asarray(xm) * xs, np.asarray(ym) * ys, style, ms=2.5, lw=1.2, color="C3",
-                label="fit")
+        ax.plot(
+            np.asarray(xm) * xs, np.asarray(ym) * ys, style, ms=2.5, lw=1.2, color="C3", label="fit"
+        )
         if c.kind in ("period_vs_V", "amplitude_vs_V"):
             ax.set_xscale("log")
             if c.kind == "period_vs_V":
@@ -195,8 +214,10 @@ def run(args) -> int:
     log(f"granfric reproduce: fitting {len(dataset.curves)} curves from {data}")
     problem = FitProblem(dataset, ("alpha", "b", "F0", "F1"), None, method="exact")
     result = fit(dataset, problem=problem, progress=not args.quiet)
-    log(f"  fit done in {result.elapsed_s:.1f} s: "
-        + ", ".join(f"{k} = {v:.4g}" for k, v in result.params.items() if k in result.free))
+    log(
+        f"  fit done in {result.elapsed_s:.1f} s: "
+        + ", ".join(f"{k} = {v:.4g}" for k, v in result.params.items() if k in result.free)
+    )
     out.mkdir(parents=True, exist_ok=True)
     write_report(out / "fit", problem, result, data, force=True)
 
@@ -205,12 +226,28 @@ def run(args) -> int:
     overlays, fig6_data = _overlays(dataset, result, fitted)
     figures = []
     log("  figures with the fitted parameters:")
-    written = draw_figures(fitted, out, formats=("png", "pdf"), force=True, tag="_fitted",
-                           overlays=overlays, fig6_data=fig6_data, log=log)
+    written = draw_figures(
+        fitted,
+        out,
+        formats=("png", "pdf"),
+        force=True,
+        tag="_fitted",
+        overlays=overlays,
+        fig6_data=fig6_data,
+        log=log,
+    )
     figures += [p.name for p in written]
     log("  figures with the paper's parameters:")
-    written = draw_figures(gf.FrictionParams.paper(), out, formats=("png", "pdf"), force=True,
-                           tag="_paper", overlays=overlays, fig6_data=fig6_data, log=log)
+    written = draw_figures(
+        gf.FrictionParams.paper(),
+        out,
+        formats=("png", "pdf"),
+        force=True,
+        tag="_paper",
+        overlays=overlays,
+        fig6_data=fig6_data,
+        log=log,
+    )
     figures += [p.name for p in written]
     fig = _fit_figure(problem, result, paper)
     figures += [p.name for p in gf.save_figure(fig, out / "fit_curves", force=True)]
@@ -224,9 +261,12 @@ def run(args) -> int:
         "elapsed_s": time.perf_counter() - start,
         "versions": _versions(),
     }
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n",
-                      force=True)
+    atomic_write_text(
+        out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n", force=True
+    )
     atomic_write_text(out / "report.md", _markdown(report), force=True)
-    log(f"  report: {out / 'report.md'}, {out / 'report.json'}; "
-        f"{len(figures)} figure files; total {report['elapsed_s']:.1f} s")
+    log(
+        f"  report: {out / 'report.md'}, {out / 'report.json'}; "
+        f"{len(figures)} figure files; total {report['elapsed_s']:.1f} s"
+    )
     return 0

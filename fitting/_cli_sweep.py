@@ -173,7 +173,7 @@ def _check_out(args, allowed) -> Path:
 
 def _format_column(values: np.ndarray) -> np.ndarray:
     """Shortest round-trip text of each float; NaN (no such value) → empty cell."""
-    text = np.array([repr(float(v)) for v in values], dtype=object)
+    text = np.asarray(values, dtype=float).astype(str)  # numpy's shortest round-trip repr
     text[~np.isfinite(values)] = ""
     return text
 

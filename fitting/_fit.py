@@ -113,8 +113,11 @@ class _Progress:
         now = time.monotonic()
         if self.enabled and (force or now - self._last > 0.2):
             self._last = now
-            sys.stderr.write("\r\x1b[K[granfric fit] " + text if sys.stderr.isatty() else
-                             "[granfric fit] " + text + "\n")
+            sys.stderr.write(
+                "\r\x1b[K[granfric fit] " + text
+                if sys.stderr.isatty()
+                else "[granfric fit] " + text + "\n"
+            )
             sys.stderr.flush()
 
     def close(self):
@@ -185,8 +188,9 @@ def _run_lm(problem, theta, scale, max_steps, progress, label):
     return theta, converged, steps, rel_step
 
 
-def _run_adam_lbfgs(problem, theta, scale, max_steps, progress, label,
-                    adam_steps=100, adam_lr=0.02, gtol=1e-6):
+def _run_adam_lbfgs(
+    problem, theta, scale, max_steps, progress, label, adam_steps=100, adam_lr=0.02, gtol=1e-6
+):
     """Adam (``adam_steps`` steps), then L-BFGS (optax's ``scale_by_lbfgs`` direction with
     a backtracking Armijo line search) on ½‖r‖², the gradient Jᵀr from the forward-mode
     Jacobian. Converged when ‖∇‖∞ <= gtol (1 + loss), or a step changes θ by less than
@@ -254,7 +258,10 @@ def _run_optimistix_lm(problem, theta, scale, max_steps, progress, label):
     residual = problem.residual_function(None if not math.isfinite(scale) else scale)
     solver = optx.LevenbergMarquardt(rtol=LM_RTOL, atol=LM_ATOL)
     sol = optx.least_squares(
-        lambda th, _: residual(th), solver, jnp.asarray(theta, float), max_steps=max_steps,
+        lambda th, _: residual(th),
+        solver,
+        jnp.asarray(theta, float),
+        max_steps=max_steps,
         throw=False,
     )
     converged = bool(sol.result == optx.RESULTS.successful)
@@ -377,14 +384,23 @@ def fit(
     )
     nuis_vals = problem.nuisance_values(theta)
     nuisances = [
-        dict(file=problem.curves[n.curve].file, name=n.name, value=float(v),
-             unit="m" if n.name == "x_offset" else "s")
+        dict(
+            file=problem.curves[n.curve].file,
+            name=n.name,
+            value=float(v),
+            unit="m" if n.name == "x_offset" else "s",
+        )
         for n, v in zip(problem.nuisances, nuis_vals, strict=True)
     ]
     settings = dict(
-        method=problem.method, optimizer=optimizer, loss=loss,
-        huber_scale=None if loss == "l2" else float(scale), starts=starts, seed=seed,
-        init={name: problem.start[name] for name in PARAM_NAMES}, free=list(problem.free),
+        method=problem.method,
+        optimizer=optimizer,
+        loss=loss,
+        huber_scale=None if loss == "l2" else float(scale),
+        starts=starts,
+        seed=seed,
+        init={name: problem.start[name] for name in PARAM_NAMES},
+        free=list(problem.free),
         max_steps=max_steps,
     )
     return FitResult(

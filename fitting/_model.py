@@ -157,7 +157,6 @@ class FitProblem:
 
     # ------------------------------------------------------------------ layout (numpy)
     def _build_layout(self):
-        g = self.g
         cyc_k, cyc_M, cyc_V = [], [], []
         vs_rows = []  # (curve index, y, sigma, cycle row, is_amplitude)
         for i, c in enumerate(self.curves):
@@ -379,8 +378,15 @@ class FitProblem:
             r_vs = jnp.where(ok, (safe - vs_y) / vs_sigma, PENALTY)
             if G == 0:
                 empty = jnp.zeros((0, 0))
-                return dict(r_vs=r_vs, r_t=empty, r_loop=empty, y_model=empty, loop_F=empty,
-                            period=jnp.zeros(0), slip_duration=jnp.zeros(0))
+                return dict(
+                    r_vs=r_vs,
+                    r_t=empty,
+                    r_loop=empty,
+                    y_model=empty,
+                    loop_F=empty,
+                    period=jnp.zeros(0),
+                    slip_duration=jnp.zeros(0),
+                )
             y_model, loop_F, restick, ok_t = model_time_curves(
                 p, cyc, theta, xs, nuis_start, nuis_unit
             )
@@ -394,16 +400,27 @@ class FitProblem:
                 Fm = jnp.where(okr, loop_F[row], 0.0)
                 Fmax = p.F0 + p.F1
                 rx, ry = loop_residuals(
-                    t_x[row], t_y[row], vm, Fm, jnp.where(okr, restick[row], 0.0), Fmax,
-                    loop_vscale[row], t_sigma[row, 0],
+                    t_x[row],
+                    t_y[row],
+                    vm,
+                    Fm,
+                    jnp.where(okr, restick[row], 0.0),
+                    Fmax,
+                    loop_vscale[row],
+                    t_sigma[row, 0],
                 )
                 rx = jnp.where(okr & t_mask[row], rx, jnp.where(t_mask[row], PENALTY, 0.0))
                 ry = jnp.where(okr & t_mask[row], ry, 0.0)
                 r_t = r_t.at[row].set(rx)
                 r_loop = r_loop.at[row].set(ry)
             return dict(
-                r_vs=r_vs, r_t=r_t, r_loop=r_loop, y_model=y_model, loop_F=loop_F,
-                period=cyc.period[t_cycle_row], slip_duration=cyc.slip_duration[t_cycle_row],
+                r_vs=r_vs,
+                r_t=r_t,
+                r_loop=r_loop,
+                y_model=y_model,
+                loop_F=loop_F,
+                period=cyc.period[t_cycle_row],
+                slip_duration=cyc.slip_duration[t_cycle_row],
             )
 
         def residuals(theta, huber_scale, nuis_start, nuis_unit):

@@ -77,8 +77,15 @@ def plot_curve(problem, result, index: int) -> bytes:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c.x * x_scale, c.y * y_scale, ".", ms=3, color="0.3", label="data")
     style = "o-" if c.kind in ("period_vs_V", "amplitude_vs_V") else "-"
-    ax.plot(np.asarray(xm) * x_scale, np.asarray(ym) * y_scale, style, ms=3, lw=1.2,
-            color="C3", label="fitted model")
+    ax.plot(
+        np.asarray(xm) * x_scale,
+        np.asarray(ym) * y_scale,
+        style,
+        ms=3,
+        lw=1.2,
+        color="C3",
+        label="fitted model",
+    )
     if c.kind in ("period_vs_V", "amplitude_vs_V"):
         ax.set_xscale("log")
         if c.kind == "period_vs_V":
@@ -113,8 +120,9 @@ def write_report(out_dir, problem, result, dataset_path, *, force: bool = False)
         name = f"fit_{i:02d}_{Path(c.file).name.split('.')[0]}.png"
         atomic_write_bytes(out / name, plot_curve(problem, result, i), force=True)
         report["plots"].append(name)
-    atomic_write_text(out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n",
-                      force=True)
+    atomic_write_text(
+        out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n", force=True
+    )
     provenance = dict(
         dataset=str(dataset_path),
         dataset_hash=dataset_hash(dataset_path),

@@ -87,18 +87,29 @@ def make_curves(seed: int = SEED):
         v, sigma = noisy(v)
         file = f"slip_velocity_V{V * 1e6:.0f}um.csv"
         entry = dict(file=file, kind="slip_velocity", x_unit="ms", y_unit="mm/s", k=K2, M=M2, V=V)
-        entry.update(sigma=sigma, note="synthetic: granfric slip_velocity_profile at the paper's "
-                     "parameters (Fig 3 conditions); Gaussian noise 1% of range")
+        entry.update(
+            sigma=sigma,
+            note="synthetic: granfric slip_velocity_profile at the paper's "
+            "parameters (Fig 3 conditions); Gaussian noise 1% of range",
+        )
         out.append((file, entry, tau * 1e3, v))
     # Friction-velocity loop: slip branch (150 points) and stick branch (20 points).
     loop = gf.friction_velocity_loop(p, app, cycle, num=150)
     v = np.r_[np.asarray(loop.v_slip), np.zeros(20)]
     F = np.r_[np.asarray(loop.F_slip), np.asarray(loop.F_stick)[:: 150 // 20][:20]]
     F, sigma = noisy(F)
-    entry = dict(file="friction_velocity_fig4.csv", kind="friction_velocity", x_unit="mm/s",
-                 y_unit="1", **base, sigma=sigma)
-    entry["note"] = ("synthetic: granfric friction_velocity_loop at the paper's parameters "
-                     "(Fig 4 conditions); Gaussian noise 1% of the F range on F only, v exact")
+    entry = dict(
+        file="friction_velocity_fig4.csv",
+        kind="friction_velocity",
+        x_unit="mm/s",
+        y_unit="1",
+        **base,
+        sigma=sigma,
+    )
+    entry["note"] = (
+        "synthetic: granfric friction_velocity_loop at the paper's parameters "
+        "(Fig 4 conditions); Gaussian noise 1% of the F range on F only, v exact"
+    )
     out.append(("friction_velocity_fig4.csv", entry, v * 1e3, F))
     # Period and amplitude against V.
     for k in VS_K:
@@ -113,8 +124,10 @@ def make_curves(seed: int = SEED):
             y, _ = noisy(np.asarray(getattr(cyc, field)) * scale, absolute=False)
             file = f"{kind}_k{k:g}.csv"
             entry = dict(file=file, kind=kind, x_unit="um/s", y_unit=unit, k=k, M=M2)
-            entry["note"] = ("synthetic: granfric stick_slip_cycle at the paper's parameters "
-                             "(Fig 6 conditions); Gaussian noise 1% of each value (no sigma)")
+            entry["note"] = (
+                "synthetic: granfric stick_slip_cycle at the paper's parameters "
+                "(Fig 6 conditions); Gaussian noise 1% of each value (no sigma)"
+            )
             out.append((file, entry, VS_V * 1e6, y))
     return out
 

@@ -28,26 +28,6 @@ from ._dimensionless import to_dimensionless as to_dimensionless
 from ._dimensionless import velocity_scale as velocity_scale
 from ._exact import simulate_exact as simulate_exact
 from ._exact import stick_slip_cycle as stick_slip_cycle
-from ._sweep import sweep as sweep
-from ._plotting import critical_velocities as critical_velocities
-from ._plotting import plot_phase_diagram as plot_phase_diagram
-from ._plotting import plot_transition_curves as plot_transition_curves
-from ._plotting import save_figure as save_figure
-from ._transition import DriveSweep as DriveSweep
-from ._transition import SteadySlidingStability as SteadySlidingStability
-from ._transition import TransitionSummary as TransitionSummary
-from ._transition import drive_speed_sweep as drive_speed_sweep
-from ._transition import hysteresis_window as hysteresis_window
-from ._transition import steady_sliding_stability as steady_sliding_stability
-from ._transition import transition_summary as transition_summary
-from ._smooth import DEFAULT_RELAXATION as DEFAULT_RELAXATION
-from ._smooth import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
-from ._smooth import simulate_smooth as simulate_smooth
-from ._smooth import smooth_cycle as smooth_cycle
-from ._profiles import FrictionLoop as FrictionLoop
-from ._profiles import first_slip_onset as first_slip_onset
-from ._profiles import friction_velocity_loop as friction_velocity_loop
-from ._profiles import slip_velocity_profile as slip_velocity_profile
 from ._friction import dynamic_friction as dynamic_friction
 from ._friction import fluidization as fluidization
 from ._paper_figures import early_slip_asymptote as early_slip_asymptote
@@ -57,10 +37,30 @@ from ._paper_figures import figure_4 as figure_4
 from ._paper_figures import figure_5 as figure_5
 from ._params import Apparatus as Apparatus
 from ._params import FrictionParams as FrictionParams
+from ._plotting import critical_velocities as critical_velocities
+from ._plotting import plot_phase_diagram as plot_phase_diagram
+from ._plotting import plot_transition_curves as plot_transition_curves
+from ._plotting import save_figure as save_figure
+from ._profiles import FrictionLoop as FrictionLoop
+from ._profiles import first_slip_onset as first_slip_onset
+from ._profiles import friction_velocity_loop as friction_velocity_loop
+from ._profiles import slip_velocity_profile as slip_velocity_profile
 from ._results import REGIMES as REGIMES
 from ._results import STATUSES as STATUSES
 from ._results import Cycle as Cycle
 from ._results import Trajectory as Trajectory
+from ._smooth import DEFAULT_RELAXATION as DEFAULT_RELAXATION
+from ._smooth import DEFAULT_SMOOTHING as DEFAULT_SMOOTHING
+from ._smooth import simulate_smooth as simulate_smooth
+from ._smooth import smooth_cycle as smooth_cycle
+from ._sweep import sweep as sweep
+from ._transition import DriveSweep as DriveSweep
+from ._transition import SteadySlidingStability as SteadySlidingStability
+from ._transition import TransitionSummary as TransitionSummary
+from ._transition import drive_speed_sweep as drive_speed_sweep
+from ._transition import hysteresis_window as hysteresis_window
+from ._transition import steady_sliding_stability as steady_sliding_stability
+from ._transition import transition_summary as transition_summary
 
 try:
     __version__ = _metadata.version("granfric")

@@ -18,9 +18,14 @@ always found; if ẋ ≤ 0 there, the segment is integrated again up to the mini
 where ẋ ≤ 0 at the final step guarantees the sign change, and the re-stick root is
 located exactly.
 
-Steady sliding: once fluidization has saturated ((α τ)^n ≥ 36, so exp(−(α τ)^n) < 3e-16),
-u = ẋ − V obeys the damped linear oscillator M ü + b u̇ + k u = 0; its successive minima
-rise, so a velocity minimum > 0 after saturation means the plate never sticks again.
+Steady sliding is recognised by a bound that holds at any instant of a slip. In the
+paper's units, u = ẋ − a obeys u'' + b u' + u = f(τ) with f = −F1 dE/dτ ≥ 0 the rate at
+which fluidization removes friction (E = exp(−(α τ)^n)). Then H = u² + u'² satisfies
+H' = 2 (f u' − b u'²) ≤ 2 f √H, so √H(τ) ≤ √H(τ1) + F1 E(τ1) for all τ ≥ τ1. The plate can
+re-stick only where u = −a; so if √(u² + u'²) + F1 E < a at some instant τ1 of the slip, it
+never sticks again. Checked at every event, this ends a steady-sliding slip as soon as it
+is decided — usually at its first velocity minimum — instead of waiting for the
+fluidization to saturate.
 """
 
 from __future__ import annotations
@@ -62,8 +67,12 @@ SATURATION_EXPONENT = 36.0
 _RUNNING, _RESTUCK, _STEADY, _UNDETERMINED, _FAILED = 0, 1, 2, 3, 4
 
 _SAFE = Dimensionless(
-    a=jnp.asarray(1e-3), b=jnp.asarray(0.3), alpha=jnp.asarray(1.3), F0=jnp.asarray(0.44),
-    F1=jnp.asarray(0.22), n=jnp.asarray(2.0),
+    a=jnp.asarray(1e-3),
+    b=jnp.asarray(0.3),
+    alpha=jnp.asarray(1.3),
+    F0=jnp.asarray(0.44),
+    F1=jnp.asarray(0.22),
+    n=jnp.asarray(2.0),
 )
 
 
@@ -162,8 +171,10 @@ class _EventRegulaFalsi(optx.AbstractRootFinder):
         side = jnp.where(in_lower_half, 1, -1)
         denom = f_upper - f_lower
         secant = (lower * f_upper - upper * f_lower) / jnp.where(denom == 0, 1.0, denom)
-        inside = (denom != 0) & (secant > jnp.minimum(lower, upper)) & (
-            secant < jnp.maximum(lower, upper)
+        inside = (
+            (denom != 0)
+            & (secant > jnp.minimum(lower, upper))
+            & (secant < jnp.maximum(lower, upper))
         )
         new_y = jnp.where(inside, secant, 0.5 * (lower + upper))
         bracketed = jnp.sign(state.f_lower) != jnp.sign(state.f_upper)
@@ -311,7 +322,13 @@ def _slip(d: Dimensionless, opts: SolverOptions):
         v_peak = hit_a & (carry["sign_a"] > 0)
         v_trough = hit_a & (carry["sign_a"] < 0)
         restuck = hit_stick | (v_trough & (v_e <= 0))
-        steady = (v_trough & (v_e > 0) & saturated) | (at_horizon & saturated & (v_e > 0))
+        # The bound of the module docstring: √(u² + u'²) + F1 E < a ⇒ never sticks again.
+        u, du = v_e - d.a, _acceleration(t_e, s_e, v_e, d)
+        remaining = d.F1 * jnp.exp(-avrami_exponent_term(t_e, d.alpha, d.n))
+        never_sticks = (v_e > 0) & (jnp.sqrt(u**2 + du**2) + remaining < d.a)
+        steady = (process & ~restuck & never_sticks) | (
+            (v_trough | at_horizon) & (v_e > 0) & saturated
+        )
 
         outcome = carry["outcome"]
         outcome = jnp.where(restuck, _RESTUCK, outcome)
@@ -439,7 +456,11 @@ def stick_slip_cycle(
 def _cycle_si(params, apparatus, opts):
     valid, d = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
-    t_unit, x_unit, v_unit = time_scale(apparatus), length_scale(apparatus), velocity_scale(apparatus)
+    t_unit, x_unit, v_unit = (
+        time_scale(apparatus),
+        length_scale(apparatus),
+        velocity_scale(apparatus),
+    )
     nan = jnp.nan
 
     def si(x, unit):
@@ -463,7 +484,11 @@ def _cycle_si(params, apparatus, opts):
 def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     valid, d = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
-    t_unit, x_unit, v_unit = time_scale(apparatus), length_scale(apparatus), velocity_scale(apparatus)
+    t_unit, x_unit, v_unit = (
+        time_scale(apparatus),
+        length_scale(apparatus),
+        velocity_scale(apparatus),
+    )
     tt = jnp.asarray(ts) / t_unit
     t_onset = d.F_max / d.a  # first slip: the spring starts relaxed
     restuck = jnp.isfinite(c["period"])
@@ -498,9 +523,7 @@ def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     s_stick = jnp.where(since <= 0, d.a * tt, c["s_end"] + d.a * (phase - slip_duration))
     s = jnp.where(sliding, s_slip, s_stick)
     v = jnp.where(sliding, v_slip, 0.0)
-    friction_slip = (
-        d.F0 + d.F1 * jnp.exp(-avrami_exponent_term(tau, d.alpha, d.n)) + d.b * v_slip
-    )
+    friction_slip = d.F0 + d.F1 * jnp.exp(-avrami_exponent_term(tau, d.alpha, d.n)) + d.b * v_slip
     friction = jnp.where(sliding, friction_slip, s)
     x = d.a * tt - s
     bad = ~valid | (sol.result != diffrax.RESULTS.successful)

@@ -41,8 +41,13 @@ def _params_label(params: FrictionParams) -> str:
     )
 
 
-def figure_2(params: FrictionParams | None = None, apparatus: Apparatus | None = None, *,
-             cycles: float = 3.0, overlay=None):
+def figure_2(
+    params: FrictionParams | None = None,
+    apparatus: Apparatus | None = None,
+    *,
+    cycles: float = 3.0,
+    overlay=None,
+):
     """The paper's Fig 2: deflection δx(t), position x(t) and velocity ẋ(t).
 
     Default apparatus: k = 134.7 N/m, M = 10.9 g, V = 113.33 µm/s. The time axis starts at
@@ -62,8 +67,10 @@ def figure_2(params: FrictionParams | None = None, apparatus: Apparatus | None =
     span = cycles * float(cycle.period)
     t = np.linspace(0.0, span, 6000)
     # Dense sampling inside each slip so the fast part is drawn smoothly.
-    slips = [n * float(cycle.period) + np.linspace(0, float(cycle.slip_duration), 300)
-             for n in range(int(np.ceil(cycles)))]
+    slips = [
+        n * float(cycle.period) + np.linspace(0, float(cycle.slip_duration), 300)
+        for n in range(int(np.ceil(cycles)))
+    ]
     t = np.unique(np.concatenate([t, *slips]))
     t = t[t <= span]
     traj = simulate_exact(params, apparatus, onset + t)
@@ -91,8 +98,14 @@ def figure_2(params: FrictionParams | None = None, apparatus: Apparatus | None =
     return fig
 
 
-def figure_3(params: FrictionParams | None = None, *, k: float = 135.0, M: float = 0.0109,
-             speeds=FIG3_SPEEDS, overlay=None):
+def figure_3(
+    params: FrictionParams | None = None,
+    *,
+    k: float = 135.0,
+    M: float = 0.0109,
+    speeds=FIG3_SPEEDS,
+    overlay=None,
+):
     """The paper's Fig 3: plate velocity during a slip for several drive speeds.
 
     The profile hardly depends on V (Nasuno et al. Fig 11), because the fluidization
@@ -118,8 +131,9 @@ def figure_3(params: FrictionParams | None = None, *, k: float = 135.0, M: float
     _overlay(ax, overlay, 1e3, 1e3)
     ax.set_xlabel("time since the slip began τ (ms)")
     ax.set_ylabel("plate velocity dx/dt (mm/s)")
-    ax.set_title(f"Slip velocity, k = {k:g} N/m, M = {M * 1e3:g} g\n{_params_label(params)}",
-                 fontsize=10)
+    ax.set_title(
+        f"Slip velocity, k = {k:g} N/m, M = {M * 1e3:g} g\n{_params_label(params)}", fontsize=10
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig
@@ -134,13 +148,16 @@ def early_slip_asymptote(params: FrictionParams, apparatus: Apparatus, v):
     F1 = float(params.F1) * weight
     F_max = (float(params.F0) + float(params.F1)) * weight
     v = np.asarray(v, dtype=float)
-    return F_max + float(params.b) * v - (
-        3 * float(apparatus.M) * np.sqrt(F1) * float(params.alpha)
-    ) ** (2 / 3) * v ** (2 / 3)
+    return (
+        F_max
+        + float(params.b) * v
+        - (3 * float(apparatus.M) * np.sqrt(F1) * float(params.alpha)) ** (2 / 3) * v ** (2 / 3)
+    )
 
 
-def figure_4(params: FrictionParams | None = None, apparatus: Apparatus | None = None, *,
-             overlay=None):
+def figure_4(
+    params: FrictionParams | None = None, apparatus: Apparatus | None = None, *, overlay=None
+):
     """The paper's Fig 4: friction over weight against velocity — the hysteresis loop.
 
     Drawn with the early-slip asymptote F ≈ F_max + b ẋ − (3M√F1 α)^(2/3) ẋ^(2/3).
@@ -158,15 +175,26 @@ def figure_4(params: FrictionParams | None = None, apparatus: Apparatus | None =
     fig, ax = plt.subplots(figsize=(7, 4.8), constrained_layout=True)
     v = np.asarray(loop.v_slip)
     ax.plot(v * 1e3, np.asarray(loop.F_slip), lw=1.5, label="model, slip")
-    ax.plot(np.zeros_like(loop.F_stick), np.asarray(loop.F_stick), lw=2.5, color="C0", alpha=0.5,
-            label="model, stick (dx/dt = 0)")
+    ax.plot(
+        np.zeros_like(loop.F_stick),
+        np.asarray(loop.F_stick),
+        lw=2.5,
+        color="C0",
+        alpha=0.5,
+        label="model, stick (dx/dt = 0)",
+    )
     # The asymptote holds for t << 1/α, i.e. velocities below about
     # v(t = 1/α) = F1 g/(3 α) (from ẋ ≈ F1 α² t³/(3M)); draw it a little beyond.
     v_valid = float(params.F1) * float(apparatus.g) / (3 * float(params.alpha))
     v_early = np.linspace(0, 1.5 * v_valid, 200)
     weight = float(apparatus.M) * float(apparatus.g)
-    ax.plot(v_early * 1e3, early_slip_asymptote(params, apparatus, v_early) / weight, "--",
-            color="C3", label="early-slip asymptote")
+    ax.plot(
+        v_early * 1e3,
+        early_slip_asymptote(params, apparatus, v_early) / weight,
+        "--",
+        color="C3",
+        label="early-slip asymptote",
+    )
     _overlay(ax, overlay, 1e3, 1.0)
     ax.set_xlabel("plate velocity dx/dt (mm/s)")
     ax.set_ylabel("friction force / weight F/(M g)")
@@ -180,8 +208,14 @@ def figure_4(params: FrictionParams | None = None, apparatus: Apparatus | None =
     return fig
 
 
-def figure_5(params: FrictionParams | None = None, *, k: float = 1077.0, M: float = 0.0109,
-             speeds=FIG5_SPEEDS, overlay=None):
+def figure_5(
+    params: FrictionParams | None = None,
+    *,
+    k: float = 1077.0,
+    M: float = 0.0109,
+    speeds=FIG5_SPEEDS,
+    overlay=None,
+):
     """The paper's Fig 5: deflection δx(t) at k = 1077 N/m for three drive speeds.
 
     (a) stick-slip at 5.67 µm/s, (b) oscillatory stick-slip at 5.67 mm/s, (c) steady
@@ -192,7 +226,9 @@ def figure_5(params: FrictionParams | None = None, *, k: float = 1077.0, M: floa
     """
     plt = _plt()
     params = params or FrictionParams.paper()
-    fig, axes = plt.subplots(len(speeds), 1, figsize=(7, 2.6 * len(speeds)), constrained_layout=True)
+    fig, axes = plt.subplots(
+        len(speeds), 1, figsize=(7, 2.6 * len(speeds)), constrained_layout=True
+    )
     for i, (ax, V) in enumerate(zip(np.atleast_1d(axes), speeds, strict=True)):
         apparatus = Apparatus(k=k, M=M, V=V)
         cycle = stick_slip_cycle(params, apparatus)
@@ -200,9 +236,15 @@ def figure_5(params: FrictionParams | None = None, *, k: float = 1077.0, M: floa
         if np.isfinite(float(cycle.period)):
             span = 3 * float(cycle.period)
             t = np.linspace(0.0, span, 4000)
-            t = np.unique(np.concatenate(
-                [t] + [n * float(cycle.period) + np.linspace(0, float(cycle.slip_duration), 200)
-                       for n in range(3)]))
+            t = np.unique(
+                np.concatenate(
+                    [t]
+                    + [
+                        n * float(cycle.period) + np.linspace(0, float(cycle.slip_duration), 200)
+                        for n in range(3)
+                    ]
+                )
+            )
             t = t[t <= span]
             traj = simulate_exact(params, apparatus, onset + t)
             shown, xlabel = t, "time since the first slip t (s)"

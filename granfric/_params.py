@@ -136,7 +136,10 @@ class Apparatus(eqx.Module):
 
     @classmethod
     def paper_fig2(cls) -> Apparatus:
-        """The paper's Figs 2 and 4 (Nasuno et al. Fig 3): k = 134.7 N/m, M = 10.9 g, V = 113.33 µm/s."""
+        """The paper's Figs 2 and 4 (Nasuno et al. Fig 3).
+
+        k = 134.7 N/m, M = 10.9 g, V = 113.33 µm/s.
+        """
         return cls(k=134.7, M=0.0109, V=113.33e-6)
 
     @classmethod
@@ -167,5 +170,3 @@ def in_graph_valid(params: FrictionParams, apparatus: Apparatus) -> jax.Array:
 def paper_params_dict() -> dict[str, float]:
     """The paper's friction parameters as plain floats (for CLIs and reports)."""
     return {"alpha": PAPER_ALPHA, "b": PAPER_B, "F0": PAPER_F0, "F1": PAPER_F1, "n": PAPER_N}
-
-

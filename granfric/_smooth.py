@@ -265,7 +265,7 @@ def _smooth_cycle(params, apparatus, t_end, n_cycles, opts):
     sol = _solve(d, sc, end, opts, diffrax.SaveAt(steps=True, dense=True))
     ts, ys = sol.ts, sol.ys
     have = jnp.isfinite(ts)
-    s, v = ys[:, 0], ys[:, 1]
+    v = ys[:, 1]
 
     def state(t):
         return sol.evaluate(t)
@@ -368,7 +368,8 @@ def smooth_cycle(
     first loading plus about ``n_cycles`` cycles). The last full cycle is the interval
     between the last two upward crossings of ẋ = V (the δx maxima); within it the δx
     minimum (ẋ = V downwards), the peak velocity (ẍ = 0), the slip onset (from the
-    fluidization clock) and the re-stick (ẋ = η downwards) are located on the solver's dense output by
+    fluidization clock) and the re-stick (ẋ = η downwards) are located on the solver's
+    dense output by
     bisection, then one Newton step that makes them differentiable (implicit function
     theorem). Steady sliding: no re-stick in the second half of the run.
 
@@ -386,4 +387,3 @@ def smooth_cycle(
     opts = SmoothOptions(smoothing, relaxation, solver, rtol, atol, max_steps, adjoint)
     t_end_value = jnp.asarray(jnp.inf if t_end is None else t_end, dtype=float)
     return _smooth_cycle(params, apparatus, t_end_value, n_cycles, opts)
-

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -53,9 +54,7 @@ class ProgressBar:
         rate = done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - done) / rate if rate > 0 else float("inf")
         eta_txt = f"{eta:5.0f}s left" if math.isfinite(eta) else "      "
-        sys.stderr.write(
-            f"\r{self.label} [{bar}] {done}/{self.total} ({rate:,.0f}/s, {eta_txt})"
-        )
+        sys.stderr.write(f"\r{self.label} [{bar}] {done}/{self.total} ({rate:,.0f}/s, {eta_txt})")
         if done >= self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
@@ -82,6 +81,22 @@ def _batched_cycle(params, apparatus, rtol, atol):
     return jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))(params, apparatus)
 
 
+@functools.lru_cache(maxsize=8)
+def _sharded_cycle(rtol, atol, n_devices):
+    """vmap of the cycle solver under ``shard_map``: each device loops over its own shard.
+
+    With a plain sharded jit, every step of the batched solver loops ends in a
+    cross-device reduction ("is any lane still running?"), so the devices step in
+    lockstep; under shard_map each shard's loops stop when its own lanes are done.
+    """
+    mesh = _mesh()
+    spec = PartitionSpec("batch")
+    fn = jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))
+    return jax.jit(
+        jax.shard_map(fn, mesh=mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False)
+    )
+
+
 def sweep(
     params: FrictionParams,
     apparatus: Apparatus,
@@ -99,8 +114,8 @@ def sweep(
     list is equal-length 1-D arrays. Points are evaluated by ``jax.vmap`` of
     :func:`stick_slip_cycle` in chunks of ``chunk_size`` (memory stays bounded whatever the
     batch size; the last chunk is padded so nothing recompiles), each chunk sharded over all
-    JAX devices along the batch axis (``jax.sharding``), so the same call uses every device
-    of a multi-device or multi-host setup.
+    JAX devices along the batch axis (``jax.sharding`` mesh, ``jax.shard_map``), so the same
+    call uses every device of a multi-device or multi-host setup.
 
     A point whose inputs are invalid or whose solve failed is flagged in ``status`` (see
     ``STATUSES``) with NaN observables; the rest of the batch is unaffected. (Invalid
@@ -109,6 +124,9 @@ def sweep(
     Args:
         params, apparatus: the batch (any broadcast-compatible shapes).
         chunk_size: points per compiled call (rounded up to a multiple of the device count).
+            Throughput is flat from 4096 to 16384; on XLA:CPU with several host devices,
+            chunks of 65536 and more have been seen to hang in the cross-device reduction
+            that every batched solver step performs, so stay at or below the default.
         rtol, atol: solver tolerances (dimensionless), as in :func:`stick_slip_cycle`. The
             sweep default (1e-7) is looser than a single call's (1e-8): observables are
             still accurate to ~1e-7 relative and large sweeps run twice as fast.
@@ -147,7 +165,10 @@ def sweep(
 
         p_chunk = jax.tree.map(take, flat_params)
         a_chunk = jax.tree.map(take, flat_apparatus)
-        result = _batched_cycle(p_chunk, a_chunk, rtol, atol)
+        if sharding is None:
+            result = _batched_cycle(p_chunk, a_chunk, rtol, atol)
+        else:
+            result = _sharded_cycle(rtol, atol, n_dev)(p_chunk, a_chunk)
         for name in _FIELDS:
             out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
         bar.update(stop)

@@ -21,7 +21,6 @@ What the model predicts (see docs/transition.md):
 from __future__ import annotations
 
 import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from ._critical import critical_velocity
@@ -44,7 +43,9 @@ class SteadySlidingStability(eqx.Module):
     overshoot: float
 
 
-def steady_sliding_stability(params: FrictionParams, apparatus: Apparatus) -> SteadySlidingStability:
+def steady_sliding_stability(
+    params: FrictionParams, apparatus: Apparatus
+) -> SteadySlidingStability:
     """Eigenvalues of steady sliding (saturated fluidization) for one apparatus.
 
     Args:
@@ -61,7 +62,9 @@ def steady_sliding_stability(params: FrictionParams, apparatus: Apparatus) -> St
         overshoot = float(np.exp(-gamma * np.pi / omega_d))
     else:
         overshoot = 0.0
-    return SteadySlidingStability(eigenvalues=eig, stable=bool(np.all(eig.real < 0)), overshoot=overshoot)
+    return SteadySlidingStability(
+        eigenvalues=eig, stable=bool(np.all(eig.real < 0)), overshoot=overshoot
+    )
 
 
 class TransitionSummary(eqx.Module):
@@ -84,7 +87,9 @@ class TransitionSummary(eqx.Module):
     stability: SteadySlidingStability
 
 
-def transition_summary(params: FrictionParams, k: float, M: float, g: float = 9.81) -> TransitionSummary:
+def transition_summary(
+    params: FrictionParams, k: float, M: float, g: float = 9.81
+) -> TransitionSummary:
     """V_c and the size of the jump in amplitude there, for one spring and plate."""
     Vc = float(critical_velocity(params, k, M, g))
     near = stick_slip_cycle(params, Apparatus(k=k, M=M, V=Vc * (1 - 1e-6), g=g))

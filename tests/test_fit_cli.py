@@ -27,20 +27,45 @@ def slip_dir(tmp_path_factory):
     curves = []
     for V in (5e-5, 3e-4):
         tau, v, sigma = _slip_velocity(rng, 134.7, V, num=100)
-        curves.append((f"slip_{V:g}.csv", "slip_velocity", tau, v,
-                       dict(x_unit="s", y_unit="m/s", k=134.7, M=0.0109, V=V, sigma=sigma)))
+        curves.append(
+            (
+                f"slip_{V:g}.csv",
+                "slip_velocity",
+                tau,
+                v,
+                dict(x_unit="s", y_unit="m/s", k=134.7, M=0.0109, V=V, sigma=sigma),
+            )
+        )
     _write(path, curves)
     return path
 
 
 def test_cli_json_and_f0_not_identifiable(slip_dir, tmp_path, capsys):
     out = tmp_path / "result"
-    code = main(["fit", str(slip_dir), "--json", "--quiet", "--init",
-                 "alpha=100,b=0.5,F1=0.28", "--out", str(out)])
+    code = main(
+        [
+            "fit",
+            str(slip_dir),
+            "--json",
+            "--quiet",
+            "--init",
+            "alpha=100,b=0.5,F1=0.28",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     report = json.loads(capsys.readouterr().out)
-    for key in ("params", "stderr", "identifiable", "correlation", "loss", "converged",
-                "n_points", "curves"):
+    for key in (
+        "params",
+        "stderr",
+        "identifiable",
+        "correlation",
+        "loss",
+        "converged",
+        "n_points",
+        "curves",
+    ):
         assert key in report
     assert set(report["params"]) == {"alpha", "b", "F0", "F1"}
     assert report["identifiable"]["F0"] is False and report["stderr"]["F0"] is None
@@ -138,8 +163,9 @@ def test_gauss_newton_flags_null_direction():
     rng = np.random.default_rng(1)
     A = rng.standard_normal((40, 2))
     J = np.column_stack([A, A[:, 1], np.zeros(40)])
-    out = gauss_newton(J, rng.standard_normal(40), ["a", "b", "c", "d"], [1, 1, 1, 1], 4,
-                       sigma_known=True)
+    out = gauss_newton(
+        J, rng.standard_normal(40), ["a", "b", "c", "d"], [1, 1, 1, 1], 4, sigma_known=True
+    )
     assert out["identifiable"] == {"a": True, "b": False, "c": False, "d": False}
     assert out["stderr"]["b"] is None and out["stderr"]["d"] is None
     assert out["stderr"]["a"] > 0

@@ -24,8 +24,10 @@ def _write(tmp_path, curves):
     for name, kind, x, y, extra in curves:
         np.savetxt(tmp_path / name, np.column_stack([x, y]), delimiter=",", fmt="%.12g")
         lines += ["", "[[curves]]", f'file = "{name}"', f'kind = "{kind}"']
-        lines += [f"{key} = {float(value)!r}" if not isinstance(value, str) else f'{key} = "{value}"'
-                  for key, value in extra.items()]
+        lines += [
+            f"{key} = {float(value)!r}" if not isinstance(value, str) else f'{key} = "{value}"'
+            for key, value in extra.items()
+        ]
     (tmp_path / "dataset.toml").write_text("\n".join(lines) + "\n")
     return fitting.load_dataset(tmp_path)
 
@@ -51,12 +53,20 @@ def make_dataset(tmp_path, seed=7):
         for kind, y in (("period_vs_V", period), ("amplitude_vs_V", amp)):
             y = y * (1 + 0.01 * rng.standard_normal(y.size))
             unit = "s" if kind == "period_vs_V" else "m"
-            curves.append((f"{kind}_{k:g}.csv", kind, V, y,
-                           dict(x_unit="m/s", y_unit=unit, k=k, M=M)))
+            curves.append(
+                (f"{kind}_{k:g}.csv", kind, V, y, dict(x_unit="m/s", y_unit=unit, k=k, M=M))
+            )
     for V in (5e-5, 3e-4):
         tau, v, sigma = _slip_velocity(rng, 134.7, V)
-        curves.append((f"slip_{V:g}.csv", "slip_velocity", tau, v,
-                       dict(x_unit="s", y_unit="m/s", k=134.7, M=M, V=V, sigma=sigma)))
+        curves.append(
+            (
+                f"slip_{V:g}.csv",
+                "slip_velocity",
+                tau,
+                v,
+                dict(x_unit="s", y_unit="m/s", k=134.7, M=M, V=V, sigma=sigma),
+            )
+        )
     # A deflection series with an unknown time origin: 3 periods, 300 samples.
     k, V = 134.7, 113.33e-6
     cyc = ref.reference_cycle(**TRUE, k=k, M=M, V=V)
@@ -65,8 +75,15 @@ def make_dataset(tmp_path, seed=7):
     dx = ref.reference_trajectory(**TRUE, k=k, M=M, V=V, t=t)["dx"]
     sigma = 0.01 * np.ptp(dx)
     dx = dx + sigma * rng.standard_normal(dx.size)
-    curves.append(("deflection.csv", "deflection_series", t - 11.3, dx,
-                   dict(x_unit="s", y_unit="m", k=k, M=M, V=V, sigma=sigma)))
+    curves.append(
+        (
+            "deflection.csv",
+            "deflection_series",
+            t - 11.3,
+            dx,
+            dict(x_unit="s", y_unit="m", k=k, M=M, V=V, sigma=sigma),
+        )
+    )
     return _write(tmp_path, curves)
 
 

@@ -85,7 +85,9 @@ def test_smooth_gradients_within_one_percent_and_converge(finite_differences):
     checked = [NAMES.index(name) for name in ("alpha", "b", "F1", "k", "M", "V")]
     worst = {}
     for smoothing in (1e-2, 1e-4):
-        jac = np.asarray(jax.jacrev(lambda th: smooth_observables(th, smoothing))(jnp.asarray(THETA0)))
+        jac = np.asarray(
+            jax.jacrev(lambda th: smooth_observables(th, smoothing))(jnp.asarray(THETA0))
+        )
         err = _relative_errors(jac, finite_differences)[:, checked]
         worst[smoothing] = float(np.max(err))
     assert worst[1e-4] <= 1e-2, worst

@@ -141,7 +141,9 @@ def test_fluidization_is_avrami():
 
 def test_parameters_pass_through_vmap_and_grad():
     two = jnp.ones(2)
-    ps = gf.FrictionParams(alpha=jnp.array([100.0, 150.0]), b=0.3 * two, F0=0.4 * two, F1=0.2 * two, n=2 * two)
+    ps = gf.FrictionParams(
+        alpha=jnp.array([100.0, 150.0]), b=0.3 * two, F0=0.4 * two, F1=0.2 * two, n=2 * two
+    )
     out = jax.vmap(lambda p: gf.fluidization(0.01, p.alpha, p.n))(ps)
     assert out.shape == (2,)
     g = jax.grad(lambda p: gf.fluidization(0.01, p.alpha, p.n))(gf.FrictionParams.paper())

@@ -8,8 +8,13 @@ import pytest
 from fitting.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
-FIGURES = ("fig2_stick_slip", "fig3_slip_velocity", "fig4_friction_loop", "fig5_transition",
-           "fig6_amplitude_period")
+FIGURES = (
+    "fig2_stick_slip",
+    "fig3_slip_velocity",
+    "fig4_friction_loop",
+    "fig5_transition",
+    "fig6_amplitude_period",
+)
 
 
 def test_reproduce_writes_every_figure_and_the_report(tmp_path, monkeypatch, capsys):

@@ -64,8 +64,12 @@ def test_point_list_matches_grid_and_scalars_broadcast():
     grid = _grid()
     kk, vv = np.meshgrid(K, V, indexing="ij")
     points = gf.sweep(
-        P, gf.Apparatus(k=kk.ravel(), M=M, V=vv.ravel()), chunk_size=CHUNK, progress=False,
-        rtol=1e-8, atol=1e-10,
+        P,
+        gf.Apparatus(k=kk.ravel(), M=M, V=vv.ravel()),
+        chunk_size=CHUNK,
+        progress=False,
+        rtol=1e-8,
+        atol=1e-10,
     )
     assert points.period.shape == (K.size * V.size,)
     for name in (*FIELDS, "regime_code", "status"):
@@ -73,8 +77,12 @@ def test_point_list_matches_grid_and_scalars_broadcast():
     # A batch of friction parameters against one apparatus broadcasts too.
     params = gf.FrictionParams(alpha=np.array([100.0, 146.99]), b=0.392, F0=0.44, F1=0.22)
     two = gf.sweep(
-        params, gf.Apparatus(k=K[0], M=M, V=V[:, None]), chunk_size=CHUNK, progress=False,
-        rtol=1e-8, atol=1e-10,
+        params,
+        gf.Apparatus(k=K[0], M=M, V=V[:, None]),
+        chunk_size=CHUNK,
+        progress=False,
+        rtol=1e-8,
+        atol=1e-10,
     )
     assert two.period.shape == (V.size, 2)
     np.testing.assert_array_equal(two.period[:, 1], grid.period[0])

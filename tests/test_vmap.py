@@ -40,7 +40,9 @@ def test_vmap_over_friction_parameters_and_pytree_inputs():
     assert np.all(np.asarray(batch.status) == 0)
     # Larger F1: more weakening, larger amplitude.
     assert np.all(np.diff(np.asarray(batch.amplitude)[[0, 1]]) != 0)
-    single = gf.stick_slip_cycle(gf.FrictionParams(alpha=300.0, b=0.392, F0=0.44, F1=0.3), apparatus)
+    single = gf.stick_slip_cycle(
+        gf.FrictionParams(alpha=300.0, b=0.392, F0=0.44, F1=0.3), apparatus
+    )
     np.testing.assert_allclose(float(batch.period[2]), float(single.period), rtol=1e-12)
 
 
@@ -81,9 +83,9 @@ def test_invalid_friction_point_flagged_in_batch():
 
 def test_smooth_solver_vmaps_and_flags_invalid_points():
     Vs = jnp.array([113.33e-6, -1.0])
-    batch = jax.vmap(
-        lambda V: gf.smooth_cycle(P, gf.Apparatus(k=134.7, M=0.0109, V=V), t_end=8.0)
-    )(Vs)
+    batch = jax.vmap(lambda V: gf.smooth_cycle(P, gf.Apparatus(k=134.7, M=0.0109, V=V), t_end=8.0))(
+        Vs
+    )
     assert list(np.asarray(batch.status)) == [0, 1]
     exact = gf.stick_slip_cycle(P, gf.Apparatus.paper_fig2())
     np.testing.assert_allclose(float(batch.period[0]), float(exact.period), rtol=2e-3)
@@ -94,4 +96,6 @@ def test_trajectories_vmap():
     Vs = jnp.array([100e-6, 113.33e-6])
     traj = jax.vmap(lambda V: gf.simulate_exact(P, gf.Apparatus(k=134.7, M=0.0109, V=V), ts))(Vs)
     assert traj.x.shape == (2, 50)
-    np.testing.assert_allclose(np.asarray(traj.dx), np.asarray(Vs)[:, None] * ts - np.asarray(traj.x), atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(traj.dx), np.asarray(Vs)[:, None] * ts - np.asarray(traj.x), atol=1e-15
+    )
