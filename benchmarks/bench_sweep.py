@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 M = 0.0109
 K = (134.7, 1077.0)
 V_MIN, V_MAX = 1e-6, 2e-2
-RTOL, ATOL = 1e-8, 1e-10  # gf.sweep's defaults; the scipy loop uses the same
+RTOL, ATOL = 1e-7, 1e-9  # gf.sweep's defaults; the scipy loop uses the same
 rows: list[tuple[str, str, str, str]] = []
 
 
