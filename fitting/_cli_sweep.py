@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granfric._results import OBSERVABLES as _FLOAT_OBSERVABLES
+
 from .cli import UsageError, add_model_flags, finite_float, print_json
 
 #: The CSV/npz columns, in order: inputs, regime, the observables, status, then extras.
@@ -33,16 +35,6 @@ SWEEP_COLUMNS = (
     "v_max",
     "slip_duration",
     "status",
-    "stick_duration",
-    "dx_steady",
-)
-_FLOAT_OBSERVABLES = (
-    "period",
-    "amplitude",
-    "dx_max",
-    "dx_min",
-    "v_max",
-    "slip_duration",
     "stick_duration",
     "dx_steady",
 )

@@ -14,6 +14,18 @@ STICK_SLIP, OSCILLATORY, STEADY_SLIDING = 0, 1, 2
 STATUSES = ("ok", "invalid-input", "solver-failed", "undetermined")
 OK, INVALID_INPUT, SOLVER_FAILED, UNDETERMINED = 0, 1, 2, 3
 
+#: The floating-point observables of a :class:`Cycle`, in SI units.
+OBSERVABLES = (
+    "period",
+    "amplitude",
+    "dx_max",
+    "dx_min",
+    "v_max",
+    "slip_duration",
+    "stick_duration",
+    "dx_steady",
+)
+
 #: The documented criterion separating oscillatory from ordinary stick-slip: the stick
 #: lasts less than this fraction of the slip. Plate inertia then dominates: the motion is
 #: an inertial oscillation interrupted by brief stops, rather than long loading phases
@@ -74,16 +86,7 @@ class Cycle(eqx.Module):
     def as_dict(self) -> dict:
         """Plain-Python summary (one cycle, concrete values): NaN fields become ``None``."""
         out = {"regime": self.regime, "status": self.status_name}
-        for name in (
-            "period",
-            "amplitude",
-            "dx_max",
-            "dx_min",
-            "v_max",
-            "slip_duration",
-            "stick_duration",
-            "dx_steady",
-        ):
+        for name in OBSERVABLES:
             value = float(np.asarray(getattr(self, name)))
             out[name] = None if not np.isfinite(value) else value
         return out

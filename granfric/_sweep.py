@@ -15,20 +15,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._exact import stick_slip_cycle
 from ._params import Apparatus, FrictionParams
-from ._results import Cycle
+from ._results import OBSERVABLES, Cycle
 
-_FIELDS = (
-    "period",
-    "amplitude",
-    "dx_max",
-    "dx_min",
-    "v_max",
-    "slip_duration",
-    "stick_duration",
-    "dx_steady",
-    "regime_code",
-    "status",
-)
+_FIELDS = (*OBSERVABLES, "regime_code", "status")
 
 
 class ProgressBar:
