@@ -1,10 +1,15 @@
-"""The ``granfric`` command line.
+"""granfric: stick-slip friction of sheared granular layers (the Furukawa-Hayakawa model).
 
 Subcommands (SI units throughout):
 
-    granfric simulate   simulate one apparatus and print the cycle observables
-    granfric data import-wpd   add a WebPlotDigitizer export to a dataset
-    granfric fit        fit friction parameters to a dataset
+    granfric reproduce        fit the bundled curves, draw every figure, write a report
+    granfric simulate         simulate one apparatus and print the cycle observables
+    granfric sweep            observables over spring constants x drive speeds
+    granfric vc               critical drive speed of one spring and plate
+    granfric phase-diagram    regime map over (V, k)
+    granfric figures          the paper's figures from simulation
+    granfric fit              fit friction parameters to a dataset
+    granfric data import-wpd  add a WebPlotDigitizer export to a dataset
 
 Errors in flags or values print one line and exit with status 2; no traceback.
 """
@@ -87,7 +92,10 @@ def print_json(obj) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="granfric", description=__doc__.split("\n\n")[0])
+    parser = _Parser(
+        prog="granfric",
+        description=__doc__.split("\n\n")[0] + " SI units throughout.",
+    )
     from granfric import __version__
 
     parser.add_argument("--version", action="version", version=f"granfric {__version__}")
