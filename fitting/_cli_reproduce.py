@@ -225,30 +225,22 @@ def run(args) -> int:
     fitted = gf.FrictionParams(**{k: result.params[k] for k in ("alpha", "b", "F0", "F1", "n")})
     overlays, fig6_data = _overlays(dataset, result, fitted)
     figures = []
-    log("  figures with the fitted parameters:")
-    written = draw_figures(
-        fitted,
-        out,
-        formats=("png", "pdf"),
-        force=True,
-        tag="_fitted",
-        overlays=overlays,
-        fig6_data=fig6_data,
-        log=log,
-    )
-    figures += [p.name for p in written]
-    log("  figures with the paper's parameters:")
-    written = draw_figures(
-        gf.FrictionParams.paper(),
-        out,
-        formats=("png", "pdf"),
-        force=True,
-        tag="_paper",
-        overlays=overlays,
-        fig6_data=fig6_data,
-        log=log,
-    )
-    figures += [p.name for p in written]
+    for tag, label, params in (
+        ("_fitted", "the fitted", fitted),
+        ("_paper", "the paper's", gf.FrictionParams.paper()),
+    ):
+        log(f"  figures with {label} parameters:")
+        written = draw_figures(
+            params,
+            out,
+            formats=("png", "pdf"),
+            force=True,
+            tag=tag,
+            overlays=overlays,
+            fig6_data=fig6_data,
+            log=log,
+        )
+        figures += [p.name for p in written]
     fig = _fit_figure(problem, result, paper)
     figures += [p.name for p in gf.save_figure(fig, out / "fit_curves", force=True)]
 
