@@ -61,3 +61,25 @@ def assert_close_pairs(pairs, rtol, atol=0.0, *, context=""):
         raise AssertionError(
             head + f"{len(failures)} of {len(pairs)} pairs differ:\n  " + "\n  ".join(failures)
         )
+
+
+def assert_early_slip_asymptotics(tau, v, F, *, F1g, alpha, b, M, Fmax):
+    """The paper's early-slip laws on a slip sampled at times ``tau`` since onset (SI):
+    v ≈ F1 α² t³/(3M) and F ≈ F_max + b v − (3M√F1 α)^(2/3) v^(2/3) (F1 in N), to 3 % over
+    the samples and 0.5 % at t = 1.6e-4 s (see the callers for the window and corrections)."""
+    tau, v, F = (np.asarray(x, dtype=float) for x in (tau, v, F))
+    v_paper = F1g * alpha**2 * tau**3 / (3 * M)
+    weakening = Fmax + b * v - F  # = F1g (1 - exp(-(alpha tau)^2)) along the slip
+    weakening_paper = (3 * M * math.sqrt(F1g) * alpha) ** (2 / 3) * v ** (2 / 3)
+    assert_close_pairs(
+        {"v ~ t^3": (v, v_paper), "F weakening ~ v^(2/3)": (weakening, weakening_paper)},
+        rtol=0.03,
+    )
+    mid = np.argmin(np.abs(tau - 1.6e-4))
+    assert_close_pairs(
+        {
+            "v ~ t^3 at 1.6e-4 s": (v[mid], v_paper[mid]),
+            "F law at 1.6e-4 s": (weakening[mid], weakening_paper[mid]),
+        },
+        rtol=0.005,
+    )

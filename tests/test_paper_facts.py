@@ -7,11 +7,9 @@ numbers the package produced earlier.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
-from helpers import assert_close_pairs
+from helpers import assert_close_pairs, assert_early_slip_asymptotics
 from reference import G, reference_cycle, slip_profile
 
 import granfric as gf
@@ -114,22 +112,7 @@ def test_early_slip_asymptotics_on_exact_trajectory():
     F1g = PAPER["F1"] * M * G
     tau = np.geomspace(5e-5, 5e-4, 12)
     tr, Fmax = _first_slip(1e-6, tau)
-    v, F = np.asarray(tr.v), np.asarray(tr.F)
-    v_paper = F1g * alpha**2 * tau**3 / (3 * M)
-    weakening = Fmax + b * v - F
-    weakening_paper = (3 * M * math.sqrt(F1g) * alpha) ** (2 / 3) * v ** (2 / 3)
-    assert_close_pairs(
-        {"v ~ t^3": (v, v_paper), "F weakening ~ v^(2/3)": (weakening, weakening_paper)},
-        rtol=0.03,
-    )
-    mid = np.argmin(np.abs(tau - 1.6e-4))
-    assert_close_pairs(
-        {
-            "v ~ t^3 at 1.6e-4 s": (v[mid], v_paper[mid]),
-            "F law at 1.6e-4 s": (weakening[mid], weakening_paper[mid]),
-        },
-        rtol=0.005,
-    )
+    assert_early_slip_asymptotics(tau, tr.v, tr.F, F1g=F1g, alpha=alpha, b=b, M=M, Fmax=Fmax)
 
 
 def test_early_slip_series_on_exact_trajectory():

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import assert_close_pairs
+from helpers import assert_close_pairs, assert_early_slip_asymptotics
 from reference import (
     G,
     instant_fluidization_slip,
@@ -81,21 +81,7 @@ def test_paper_early_slip_asymptotics(V):
     c = reference_cycle(**PAPER, k=k, M=M, V=V, atol=1e-18)
     tau = np.geomspace(5e-5, 5e-4, 12)
     _, v, F = slip_profile(c, tau)
-    v_paper = F1g * alpha**2 * tau**3 / (3 * M)
-    weakening = Fmax + b * v - F  # = F1g (1 - exp(-(alpha tau)^2)) along the slip
-    weakening_paper = (3 * M * math.sqrt(F1g) * alpha) ** (2 / 3) * v ** (2 / 3)
-    assert_close_pairs(
-        {"v ~ t^3": (v, v_paper), "F weakening ~ v^(2/3)": (weakening, weakening_paper)},
-        rtol=0.03,
-    )
-    mid = np.argmin(np.abs(tau - 1.6e-4))
-    assert_close_pairs(
-        {
-            "v ~ t^3 at 1.6e-4 s": (v[mid], v_paper[mid]),
-            "F law at 1.6e-4 s": (weakening[mid], weakening_paper[mid]),
-        },
-        rtol=0.005,
-    )
+    assert_early_slip_asymptotics(tau, v, F, F1g=F1g, alpha=alpha, b=b, M=M, Fmax=Fmax)
 
 
 # --- energy --------------------------------------------------------------------------------
