@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .cli import UsageError, finite_float
+from ._common import UsageError, finite_float
 
 
 def add_parser(sub) -> None:
@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
 
 
 def run_import(args) -> int:
-    from ._wpd import import_wpd
+    from .._wpd import import_wpd
 
     try:
         path = import_wpd(
@@ -63,8 +63,8 @@ def run_import(args) -> int:
 
 
 def run_make_synthetic(args) -> int:
-    from ._io import OutputExistsError
-    from ._synthetic import SEED, make_synthetic
+    from .._io import OutputExistsError
+    from .._synthetic import SEED, make_synthetic
 
     try:
         path = make_synthetic(

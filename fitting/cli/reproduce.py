@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import UsageError
+from ._common import UsageError
 
 DEFAULT_DATA = Path("data") / "synthetic"
 PACKAGES = (
@@ -99,7 +99,7 @@ def _fit_figure(problem, result, paper):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ._report import _X_LABEL, _Y_LABEL
+    from .._report import _X_LABEL, _Y_LABEL
 
     n = len(problem.curves)
     cols = 3
@@ -185,8 +185,8 @@ def run(args) -> int:
     import granfric as gf
     from granfric._params import paper_params_dict
 
-    from ._dataset import DatasetError, dataset_hash, load_dataset
-    from ._io import atomic_write_text
+    from .._dataset import DatasetError, dataset_hash, load_dataset
+    from .._io import atomic_write_text
 
     data = Path(args.data) if args.data else DEFAULT_DATA
     if not (data / "dataset.toml").exists() and not data.name == "dataset.toml":
@@ -206,10 +206,10 @@ def run(args) -> int:
         if not args.quiet:
             print(text, flush=True)
 
-    from ._cli_figures import draw_figures
-    from ._fit import fit
-    from ._model import FitProblem
-    from ._report import write_report
+    from .._fit import fit
+    from .._model import FitProblem
+    from .._report import write_report
+    from .figures import draw_figures
 
     log(f"granfric reproduce: fitting {len(dataset.curves)} curves from {data}")
     problem = FitProblem(dataset, ("alpha", "b", "F0", "F1"), None, method="exact")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .cli import UsageError, add_model_flags
+from ._common import UsageError, add_model_flags
 
 FIGURE_NAMES = (
     "fig2_stick_slip",
@@ -120,9 +120,8 @@ def draw_figures(
         finally:
             plt.close(fig)
         written.extend(Path(p) for p in paths)
-        log(
-            f"  {name}{tag}: {', '.join(Path(p).name for p in paths)} ({time.perf_counter() - start:.1f} s)"
-        )
+        names = ", ".join(Path(p).name for p in paths)
+        log(f"  {name}{tag}: {names} ({time.perf_counter() - start:.1f} s)")
     return written
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from .cli import UsageError, print_json
+from ._common import UsageError, print_json
 
 _PROG = "granfric fit"
 
@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
 
 
 def _parse_free(text):
-    from ._model import PARAM_NAMES
+    from .._model import PARAM_NAMES
 
     names = [t.strip() for t in text.split(",") if t.strip()]
     bad = [n for n in names if n not in PARAM_NAMES]
@@ -56,7 +56,7 @@ def _parse_free(text):
 
 
 def _parse_init(text):
-    from ._model import PARAM_NAMES
+    from .._model import PARAM_NAMES
 
     init = {}
     for item in (t.strip() for t in text.split(",")):
@@ -95,15 +95,15 @@ def run(args) -> int:
                 f"{_PROG}: error: {out} exists and is not empty; pass --force to overwrite it"
             )
 
-    from ._dataset import DatasetError, load_dataset
+    from .._dataset import DatasetError, load_dataset
 
     try:
         dataset = load_dataset(args.dataset)
     except DatasetError as exc:
         raise UsageError(f"{_PROG}: error: {exc}") from None
 
-    from ._fit import fit
-    from ._model import FitProblem
+    from .._fit import fit
+    from .._model import FitProblem
 
     try:
         problem = FitProblem(dataset, free, init, method=args.method)
@@ -123,7 +123,7 @@ def run(args) -> int:
         problem=problem,
     )
     if out is not None:
-        from ._report import write_report
+        from .._report import write_report
 
         try:
             write_report(out, problem, result, args.dataset, force=args.force)
@@ -132,7 +132,7 @@ def run(args) -> int:
     if args.json:
         print_json(result.as_json())
     else:
-        from ._report import table
+        from .._report import table
 
         print(table(result))
         if out is not None:

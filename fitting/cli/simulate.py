@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from .cli import UsageError, add_model_flags, finite_float, model_from_args, print_json
+from ._common import UsageError, add_model_flags, finite_float, model_from_args, print_json
 
 OBSERVABLE_KEYS = ("regime", "period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration")
 
@@ -66,7 +66,7 @@ def run(args) -> int:
         print(f"granfric simulate: warning: status {obs['status']}", flush=True)
 
     if args.out:
-        from ._io import OutputExistsError, atomic_write_text
+        from .._io import OutputExistsError, atomic_write_text
 
         ts = np.linspace(0.0, t_end, args.samples)
         sim = gf.simulate_exact if args.method == "exact" else gf.simulate_smooth

@@ -1,0 +1,90 @@
+"""granfric: stick-slip friction of sheared granular layers (the Furukawa-Hayakawa model).
+
+Subcommands (SI units throughout):
+
+    granfric reproduce        fit the bundled curves, draw every figure, write a report
+    granfric simulate         simulate one apparatus and print the cycle observables
+    granfric sweep            observables over spring constants x drive speeds
+    granfric vc               critical drive speed of one spring and plate
+    granfric phase-diagram    regime map over (V, k)
+    granfric figures          the paper's figures from simulation
+    granfric fit              fit friction parameters to a dataset
+    granfric data import-wpd  add a WebPlotDigitizer export to a dataset
+
+Errors in flags or values print one line and exit with status 2; no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ._common import Parser, UsageError
+
+__all__ = ["main", "build_parser", "SUBCOMMANDS", "UsageError"]
+
+#: Subcommand name -> module defining ``add_parser(subparsers)`` and ``run(args) -> int``.
+#: Modules are imported lazily so that ``granfric --help`` stays fast.
+SUBCOMMANDS = {
+    "simulate": "fitting.cli.simulate",
+    "data": "fitting.cli.data",
+    "fit": "fitting.cli.fit",
+    "sweep": "fitting.cli.sweep",
+    "vc": "fitting.cli.vc",
+    "phase-diagram": "fitting.cli.phase_diagram",
+    "figures": "fitting.cli.figures",
+    "reproduce": "fitting.cli.reproduce",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="granfric",
+        description=__doc__.split("\n\n")[0] + " SI units throughout.",
+    )
+    from granfric import __version__
+
+    parser.add_argument("--version", action="version", version=f"granfric {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for module in SUBCOMMANDS.values():
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            continue
+        mod.add_parser(sub)
+    return parser
+
+
+def use_all_cpu_cores() -> None:
+    """Expose every CPU core as a JAX device (sweeps shard their batches over devices).
+
+    Must run before JAX initialises its backend; an explicit device count in XLA_FLAGS wins.
+    """
+    import os
+
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        if cores and cores > 1:
+            os.environ["XLA_FLAGS"] = (
+                f"{flags} --xla_force_host_platform_device_count={cores}".strip()
+            )
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in ("sweep", "phase-diagram"):
+        use_all_cpu_cores()
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return int(args.run(args) or 0)
+    except UsageError as exc:
+        print(str(exc).splitlines()[0], file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("granfric: interrupted", file=sys.stderr)
+        return 130

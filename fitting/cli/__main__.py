@@ -1,0 +1,7 @@
+"""``python -m fitting.cli``: the ``granfric`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
