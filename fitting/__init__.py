@@ -6,24 +6,24 @@ imported without JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
 docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
 """
 
-from ._dataset import Curve as Curve
-from ._dataset import Dataset as Dataset
-from ._dataset import DatasetError as DatasetError
-from ._dataset import dataset_hash as dataset_hash
-from ._dataset import load_dataset as load_dataset
-from ._dataset import read_xy as read_xy
-from ._units import CURVE_KINDS as CURVE_KINDS
-from ._units import UNITS as UNITS
-from ._units import CurveKind as CurveKind
-from ._units import Unit as Unit
-from ._wpd import import_wpd as import_wpd
+from ._data import CURVE_KINDS as CURVE_KINDS
+from ._data import UNITS as UNITS
+from ._data import Curve as Curve
+from ._data import CurveKind as CurveKind
+from ._data import Dataset as Dataset
+from ._data import DatasetError as DatasetError
+from ._data import Unit as Unit
+from ._data import dataset_hash as dataset_hash
+from ._data import import_wpd as import_wpd
+from ._data import load_dataset as load_dataset
+from ._data import make_synthetic as make_synthetic
+from ._data import read_xy as read_xy
 
 _FIT_NAMES = {
     "fit": "._fit",
     "FitResult": "._fit",
     "FitProblem": "._model",
     "gauss_newton": "._uncertainty",
-    "make_synthetic": "._synthetic",
 }
 
 

@@ -33,7 +33,7 @@ import numpy as np
 import granfric as gf
 from granfric._params import paper_params_dict
 
-from ._dataset import Curve, Dataset
+from ._data import Curve, Dataset
 
 #: Friction parameters a fit may free, in θ order, with their units.
 PARAM_NAMES = ("alpha", "b", "F0", "F1", "n")
@@ -591,6 +591,6 @@ class FitProblem:
 
 
 def _si_unit(kind: str) -> str:
-    from ._units import CURVE_KINDS, SI_UNIT
+    from ._data import CURVE_KINDS, SI_UNIT
 
     return SI_UNIT[CURVE_KINDS[kind].y_dimension]

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import atomic_write_bytes, atomic_write_text
+from granfric._io import atomic_write_bytes, atomic_write_text
+
 from ._model import PARAM_UNITS
 
 _Y_LABEL = {
@@ -108,7 +109,7 @@ def write_report(out_dir, problem, result, dataset_path, *, force: bool = False)
     """
     import granfric as gf
 
-    from ._dataset import dataset_hash
+    from ._data import dataset_hash
 
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:

@@ -10,13 +10,12 @@ itself).
 from __future__ import annotations
 
 import io
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ._critical import critical_velocity
+from ._io import OutputExistsError, atomic_write_files
 from ._params import Apparatus, FrictionParams
 from ._results import REGIMES
 from ._sweep import sweep
@@ -29,7 +28,7 @@ FAILED_COLOUR = "#c0392b"
 VC_OFFSET = 1e-5  # sweeps (rtol 1e-7) place the regime boundary to ~1e-6 of V_c
 
 
-class FigureExistsError(FileExistsError):
+class FigureExistsError(OutputExistsError):
     """A figure file exists and overwriting it was not requested."""
 
 
@@ -218,25 +217,6 @@ def plot_transition_curves(
     return fig
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Temp file in the same folder, fsync, rename: a reader never sees half a figure."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        # mkstemp makes the file 0600; give it the mode a plain open() would have.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_figure(
     fig, path_without_suffix, formats=("png", "pdf"), *, force: bool = False, dpi: int = 150
 ) -> list[Path]:
@@ -271,9 +251,9 @@ def save_figure(
     existing = [str(p) for p in paths if p.exists()]
     if existing and not force:
         raise FigureExistsError(f"{', '.join(existing)} exists; pass force=True to overwrite")
-    base.parent.mkdir(parents=True, exist_ok=True)
+    rendered = []
     for fmt, path in zip(formats, paths, strict=True):
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=dpi)
-        _atomic_write_bytes(path, buf.getvalue())
-    return paths
+        rendered.append((path, buf.getvalue()))
+    return atomic_write_files(rendered, force=True)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import fitting._wpd as wpd
+import granfric._io as atomic_io
 from fitting import DatasetError, dataset_hash, import_wpd, load_dataset
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -350,24 +350,24 @@ def test_inline_curves_array_is_not_edited(tmp_path):
 
 def test_failed_write_leaves_no_trace(user_dataset, tmp_path, monkeypatch):
     before = snapshot(user_dataset)
-    real_stage = wpd._stage
+    real_stage = atomic_io._stage
 
-    def failing_stage(directory, name, data, mode):
-        if name == "dataset.toml":
+    def failing_stage(path, data):
+        if path.name == "dataset.toml":
             raise OSError(28, "No space left on device")
-        return real_stage(directory, name, data, mode)
+        return real_stage(path, data)
 
-    monkeypatch.setattr(wpd, "_stage", failing_stage)
+    monkeypatch.setattr(atomic_io, "_stage", failing_stage)
     with pytest.raises(DatasetError, match="could not write the dataset: .*No space left"):
         import_wpd(export(tmp_path), user_dataset, **SLIP, file_name="first.csv", force=True)
     assert snapshot(user_dataset) == before  # the staged CSV is removed, nothing replaced
 
 
 def test_failed_write_removes_a_new_directory(tmp_path, monkeypatch):
-    def failing_stage(directory, name, data, mode):
+    def failing_stage(path, data):
         raise OSError(13, "Permission denied")
 
-    monkeypatch.setattr(wpd, "_stage", failing_stage)
+    monkeypatch.setattr(atomic_io, "_stage", failing_stage)
     with pytest.raises(DatasetError, match="Permission denied"):
         import_wpd(export(tmp_path), tmp_path / "fresh", **SLIP)
     assert not (tmp_path / "fresh").exists()

@@ -39,7 +39,7 @@ def add_parser(sub) -> None:
 
 
 def run_import(args) -> int:
-    from .._wpd import import_wpd
+    from .._data import import_wpd
 
     try:
         path = import_wpd(
@@ -63,8 +63,9 @@ def run_import(args) -> int:
 
 
 def run_make_synthetic(args) -> int:
-    from .._io import OutputExistsError
-    from .._synthetic import SEED, make_synthetic
+    from granfric._io import OutputExistsError
+
+    from .._data import SEED, make_synthetic
 
     try:
         path = make_synthetic(

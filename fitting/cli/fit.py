@@ -95,7 +95,7 @@ def run(args) -> int:
                 f"{_PROG}: error: {out} exists and is not empty; pass --force to overwrite it"
             )
 
-    from .._dataset import DatasetError, load_dataset
+    from .._data import DatasetError, load_dataset
 
     try:
         dataset = load_dataset(args.dataset)

@@ -183,10 +183,10 @@ def _markdown(report: dict) -> str:
 def run(args) -> int:
     start = time.perf_counter()
     import granfric as gf
+    from granfric._io import atomic_write_text
     from granfric._params import paper_params_dict
 
-    from .._dataset import DatasetError, dataset_hash, load_dataset
-    from .._io import atomic_write_text
+    from .._data import DatasetError, dataset_hash, load_dataset
 
     data = Path(args.data) if args.data else DEFAULT_DATA
     if not (data / "dataset.toml").exists() and not data.name == "dataset.toml":

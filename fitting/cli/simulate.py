@@ -66,7 +66,7 @@ def run(args) -> int:
         print(f"granfric simulate: warning: status {obs['status']}", flush=True)
 
     if args.out:
-        from .._io import OutputExistsError, atomic_write_text
+        from granfric._io import OutputExistsError, atomic_write_text
 
         ts = np.linspace(0.0, t_end, args.samples)
         sim = gf.simulate_exact if args.method == "exact" else gf.simulate_smooth

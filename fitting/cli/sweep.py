@@ -115,7 +115,7 @@ def _npz_bytes(table) -> bytes:
 
 
 def run(args) -> int:
-    from .._io import OutputExistsError, atomic_write_bytes
+    from granfric._io import OutputExistsError, atomic_write_bytes
 
     params = params_from_args(args)
     for i, k in enumerate(args.k):

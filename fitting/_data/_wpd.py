@@ -10,9 +10,7 @@ that only the intended entry changed, and it writes both files atomically.
 from __future__ import annotations
 
 import contextlib
-import os
 import re
-import tempfile
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -75,63 +73,6 @@ def _default_file_name(kind: str, k: float, V: float | None, gzipped: bool) -> s
     if V is not None and kind not in KINDS_WITHOUT_V:
         name += f"_V{float(V) * 1e6:g}um"
     return name.replace("+", "") + (".csv.gz" if gzipped else ".csv")
-
-
-def _stage(directory: Path, name: str, data: bytes, mode: int) -> Path:
-    """Write ``data`` to a synced temporary file next to ``name``; return its path."""
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, mode)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return Path(tmp)
-
-
-def _fsync_directory(directory: Path) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # not possible on every platform; the replace itself is still atomic
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _file_mode(path: Path) -> int:
-    if path.exists():
-        return path.stat().st_mode & 0o777
-    umask = os.umask(0)
-    os.umask(umask)
-    return 0o666 & ~umask
-
-
-def _write_atomically(directory: Path, files: list[tuple[str, bytes]]) -> None:
-    """Replace each named file in ``directory`` by its bytes, data before manifest.
-
-    All files are staged (written and fsynced) before the first rename, so a failure
-    while writing leaves every file as it was.
-    """
-    staged: list[tuple[Path, Path]] = []
-    try:
-        for name, data in files:
-            target = directory / name
-            staged.append((_stage(directory, name, data, _file_mode(target)), target))
-        for tmp, target in staged:
-            os.replace(tmp, target)
-        _fsync_directory(directory)
-    finally:
-        for tmp, _ in staged:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
 
 
 def _spliced(text: str, block: tuple[int, int], new_lines: list[str]) -> str:
@@ -307,7 +248,14 @@ def import_wpd(
     created = not into.exists()
     into.mkdir(parents=True, exist_ok=True)
     try:
-        _write_atomically(into, [(file_name, raw), (MANIFEST_NAME, new_text.encode("utf-8"))])
+        # The model package holds the project's one atomic writer; importing it loads JAX,
+        # so it is imported here, where a dataset is written, not where one is read.
+        from granfric._io import atomic_write_files
+
+        atomic_write_files(
+            [(into / file_name, raw), (into / MANIFEST_NAME, new_text.encode("utf-8"))],
+            force=True,
+        )
     except OSError as error:
         if created:
             with contextlib.suppress(OSError):

@@ -1,9 +1,9 @@
 """Synthetic stand-in dataset: every curve kind, made by granfric at the paper's parameters.
 
-``granfric data make-synthetic data/synthetic --force`` (or ``python -m fitting._synthetic``)
-writes the CSVs and ``dataset.toml`` of ``data/synthetic``. Conditions follow the paper:
-its Fig 2 apparatus (k = 134.7 N/m, M = 10.9 g, V = 113.33 µm/s) for the four time series
-and the friction–velocity loop (Fig 4), three drive speeds for the slip velocity (Fig 3),
+``granfric data make-synthetic data/synthetic --force`` (or
+``python -m fitting._data._synthetic``) writes the CSVs and ``dataset.toml`` of
+``data/synthetic``. Conditions follow the paper: its Fig 2 apparatus (k = 134.7 N/m,
+M = 10.9 g, V = 113.33 µm/s) for the four time series and the friction–velocity loop (Fig 4), three drive speeds for the slip velocity (Fig 3),
 and period and amplitude against V at k = 134.7 and 1077 N/m below the critical speed
 (Fig 6). Noise is Gaussian with a fixed seed: σ = 1 % of the curve's y range for the time
 series, slip velocities and the loop (stated as ``sigma`` in the manifest), and 1 % of each
@@ -141,9 +141,8 @@ def _toml_value(value):
 def make_synthetic(directory: str | Path, *, seed: int = SEED, force: bool = False) -> Path:
     """Write the synthetic dataset into ``directory`` (CSV files and ``dataset.toml``)."""
     import granfric as gf
+    from granfric._io import atomic_write_text
     from granfric._params import paper_params_dict
-
-    from ._io import atomic_write_text
 
     directory = Path(directory)
     curves = make_curves(seed)
@@ -152,11 +151,11 @@ def make_synthetic(directory: str | Path, *, seed: int = SEED, force: bool = Fal
         "# Synthetic stand-in data: made by granfric at the paper's parameters (see README.md).",
         "# Regenerate: granfric data make-synthetic data/synthetic --force",
         'title = "Synthetic stick-slip curves of every kind (granfric, paper parameters)"',
-        f'reference = "synthetic: fitting._synthetic.make_synthetic (granfric {gf.__version__}), '
+        f'reference = "synthetic: fitting.make_synthetic (granfric {gf.__version__}), '
         f'seed {seed}"',
         "",
         "[provenance]",
-        'generator = "fitting._synthetic.make_synthetic"',
+        'generator = "fitting.make_synthetic"',
         f"seed = {seed}",
         f"noise_fraction = {NOISE_FRACTION}",
         f"time_origin_s = {TIME_ORIGIN}",
