@@ -3,11 +3,12 @@
 ``granfric data make-synthetic data/synthetic --force`` (or
 ``python -m fitting._data._synthetic``) writes the CSVs and ``dataset.toml`` of
 ``data/synthetic``. Conditions follow the paper: its Fig 2 apparatus (k = 134.7 N/m,
-M = 10.9 g, V = 113.33 µm/s) for the four time series and the friction–velocity loop (Fig 4), three drive speeds for the slip velocity (Fig 3),
-and period and amplitude against V at k = 134.7 and 1077 N/m below the critical speed
-(Fig 6). Noise is Gaussian with a fixed seed: σ = 1 % of the curve's y range for the time
-series, slip velocities and the loop (stated as ``sigma`` in the manifest), and 1 % of each
-value for the period and amplitude curves (no ``sigma``: the fit's default is exactly that).
+M = 10.9 g, V = 113.33 µm/s) for the four time series and the friction–velocity loop
+(Fig 4), three drive speeds for the slip velocity (Fig 3), and period and amplitude
+against V at k = 134.7 and 1077 N/m below the critical speed (Fig 6). Noise is Gaussian
+with a fixed seed: σ = 1 % of the curve's y range for the time series, slip velocities and
+the loop (stated as ``sigma`` in the manifest), and 1 % of each value for the period and
+amplitude curves (no ``sigma``: the fit's default is exactly that).
 """
 
 from __future__ import annotations
