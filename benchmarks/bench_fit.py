@@ -37,7 +37,7 @@ def bench_process():
 
 def bench_gradient(repeats=20):
     import fitting
-    from fitting._model import FitProblem
+    from fitting import FitProblem
 
     ds = fitting.load_dataset(ROOT / "data/synthetic")
     problem = FitProblem(ds)

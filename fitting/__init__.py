@@ -1,8 +1,9 @@
-"""Fitting layer of granfric: measured curves in, model parameters out.
+"""Fitting layer of granfric: measured curves in, model parameters out (docs/architecture.md).
 
-The data half lives here: the dataset format (``docs/dataset-format.md``), its loader and
-the WebPlotDigitizer importer; they do not import the model, so data can be checked and
-imported without JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
+The data half (``fitting._data``): the dataset format (``docs/dataset-format.md``), its
+loader and the WebPlotDigitizer importer. Reading a dataset does not import the model, so
+data can be checked without JAX; writing one (the importer) loads the model package's
+atomic writer, and with it JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
 docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
 """
 
@@ -20,9 +21,9 @@ from ._data import make_synthetic as make_synthetic
 from ._data import read_xy as read_xy
 
 _FIT_NAMES = {
-    "fit": "._fit",
-    "FitResult": "._fit",
-    "FitProblem": "._model",
+    "fit": "._optimise",
+    "FitResult": "._optimise",
+    "FitProblem": "._problem",
     "gauss_newton": "._uncertainty",
 }
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from granfric._io import atomic_write_bytes, atomic_write_text
 
-from ._model import PARAM_UNITS
+from ._problem import PARAM_UNITS
 
 _Y_LABEL = {
     "deflection_series": ("spring deflection δx (µm)", 1e6),

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import functools
 import math
-import sys
-import time
 
 import equinox as eqx
 import jax
@@ -15,38 +13,10 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._exact import stick_slip_cycle
 from ._params import Apparatus, FrictionParams
+from ._progress import progress_bar
 from ._results import OBSERVABLES, Cycle
 
 _FIELDS = (*OBSERVABLES, "regime_code", "status")
-
-
-class ProgressBar:
-    """A minimal progress bar on stderr, shown only once work has taken more than ``delay`` s."""
-
-    def __init__(self, total: int, label: str, enabled: bool = True, delay: float = 1.0):
-        self.total, self.label, self.enabled, self.delay = total, label, enabled, delay
-        self.start = time.perf_counter()
-        self.shown = False
-
-    def update(self, done: int) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        if not self.shown and elapsed < self.delay and done < self.total:
-            return
-        if not self.shown and done >= self.total and elapsed < self.delay:
-            return
-        self.shown = True
-        frac = done / max(self.total, 1)
-        width = 30
-        bar = "#" * int(width * frac) + "-" * (width - int(width * frac))
-        rate = done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - done) / rate if rate > 0 else float("inf")
-        eta_txt = f"{eta:5.0f}s left" if math.isfinite(eta) else "      "
-        sys.stderr.write(f"\r{self.label} [{bar}] {done}/{self.total} ({rate:,.0f}/s, {eta_txt})")
-        if done >= self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 def _broadcast(params: FrictionParams, apparatus: Apparatus):
@@ -120,7 +90,8 @@ def sweep(
             sweep default (1e-7) is looser than a single call's (1e-8): observables are
             still accurate to ~1e-7 relative and large sweeps run twice as fast.
         shard: shard each chunk over ``jax.devices()``.
-        progress: show a progress bar on stderr for sweeps taking more than a second.
+        progress: show a tqdm progress bar on stderr for sweeps taking more than a second
+            (only when stderr is a terminal; see ``granfric._progress``).
 
     Returns:
         A :class:`Cycle` whose fields are numpy arrays of the broadcast shape.
@@ -142,7 +113,7 @@ def sweep(
         name: np.empty(n, dtype=np.int64 if name in ("regime_code", "status") else float)
         for name in _FIELDS
     }
-    bar = ProgressBar(n, "sweep", enabled=progress)
+    bar = progress_bar(n, "sweep", enabled=progress, unit="point")
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
 
@@ -160,7 +131,8 @@ def sweep(
             result = _sharded_cycle(rtol, atol, n_dev)(p_chunk, a_chunk)
         for name in _FIELDS:
             out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
-        bar.update(stop)
+        bar.update(stop - start)
+    bar.close()
     unsorted = {}
     for name in _FIELDS:
         values = np.empty_like(out[name])

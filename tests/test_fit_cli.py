@@ -14,9 +14,7 @@ import pytest
 from test_fit_recovery import TRUE, _slip_velocity, _write
 
 import fitting
-from fitting._fit import fit
-from fitting._model import FitProblem
-from fitting._uncertainty import gauss_newton
+from fitting import FitProblem, fit, gauss_newton
 from fitting.cli import main
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import reference as ref
 
 import fitting
-from fitting._fit import fit
+from fitting import fit
 
 TRUE = dict(alpha=90.0, b=0.6, F0=0.35, F1=0.30, n=2.0)
 M = 0.0109

@@ -1,5 +1,6 @@
 """gf.sweep: per-point solves, shapes, chunking, flagged bad points, bounded memory."""
 
+import io
 import json
 import subprocess
 import sys
@@ -114,11 +115,31 @@ def test_invalid_points_are_flagged_not_fatal():
         np.testing.assert_array_equal(getattr(bad, name)[keep], getattr(good, name)[keep])
 
 
-def test_progress_bar_goes_to_stderr_only_when_slow(capsys):
-    bar = gf._sweep.ProgressBar(10, "sweep", delay=0.0)
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.mark.parametrize(
+    "terminal, enabled, delay, shown",
+    [
+        (True, True, 0.0, True),  # interactive and past the delay: the bar shows
+        (True, True, 60.0, False),  # quick work shows nothing
+        (True, False, 0.0, False),  # progress=False / --quiet
+        (False, True, 0.0, False),  # non-interactive (logs, pipes): off
+    ],
+)
+def test_progress_bar_goes_to_stderr_only_when_asked_interactive_and_slow(
+    monkeypatch, terminal, enabled, delay, shown
+):
+    from granfric._progress import progress_bar
+
+    err = _Terminal() if terminal else io.StringIO()
+    monkeypatch.setattr(sys, "stderr", err)
+    bar = progress_bar(10, "sweep", enabled=enabled, delay=delay)
     bar.update(10)
-    err = capsys.readouterr().err
-    assert "10/10" in err and err.endswith("\n")
+    bar.close()
+    assert ("10/10" in err.getvalue()) == shown, err.getvalue()
 
 
 _MEMORY_SCRIPT = textwrap.dedent(

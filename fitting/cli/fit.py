@@ -42,7 +42,7 @@ def add_parser(sub) -> None:
 
 
 def _parse_free(text):
-    from .._model import PARAM_NAMES
+    from .._problem import PARAM_NAMES
 
     names = [t.strip() for t in text.split(",") if t.strip()]
     bad = [n for n in names if n not in PARAM_NAMES]
@@ -56,7 +56,7 @@ def _parse_free(text):
 
 
 def _parse_init(text):
-    from .._model import PARAM_NAMES
+    from .._problem import PARAM_NAMES
 
     init = {}
     for item in (t.strip() for t in text.split(",")):
@@ -102,8 +102,8 @@ def run(args) -> int:
     except DatasetError as exc:
         raise UsageError(f"{_PROG}: error: {exc}") from None
 
-    from .._fit import fit
-    from .._model import FitProblem
+    from .._optimise import fit
+    from .._problem import FitProblem
 
     try:
         problem = FitProblem(dataset, free, init, method=args.method)

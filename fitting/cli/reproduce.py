@@ -206,8 +206,8 @@ def run(args) -> int:
         if not args.quiet:
             print(text, flush=True)
 
-    from .._fit import fit
-    from .._model import FitProblem
+    from .._optimise import fit
+    from .._problem import FitProblem
     from .._report import write_report
     from .figures import draw_figures
 

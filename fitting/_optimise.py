@@ -1,6 +1,6 @@
 """Fitting α, b, F0, F1 (and optionally n) to a dataset.
 
-``fit(dataset, ...)`` builds a :class:`~fitting._model.FitProblem`, starts the nuisance
+``fit(dataset, ...)`` builds a :class:`~fitting.FitProblem`, starts the nuisance
 parameters on a grid (``FitProblem.init_nuisances``), minimises with Levenberg–Marquardt
 (default) or Adam then L-BFGS (optax), re-grids the nuisances at the fitted
 parameters and refits if that lowers the loss (a periodic signal's time offset can lock
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 from collections.abc import Mapping, Sequence
 
@@ -22,7 +21,9 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from ._model import DEFAULT_FREE, PARAM_NAMES, PARAM_UNITS, FitProblem
+from granfric._progress import progress_bar
+
+from ._problem import DEFAULT_FREE, PARAM_NAMES, PARAM_UNITS, FitProblem
 from ._uncertainty import gauss_newton
 
 #: Huber threshold in units of the robust residual scale 1.4826·median|r| (95 % efficiency
@@ -103,27 +104,30 @@ class FitResult:
 
 
 class _Progress:
-    """One status line on stderr, rewritten in place (no dependency on tqdm)."""
+    """The fit's status on one tqdm line on stderr: run, iteration and loss.
+
+    The optimisers report free text (their iteration and loss), so the line is tqdm's
+    description-and-postfix form rather than a bar; tqdm handles the terminal (off when
+    stderr is not one, see ``granfric._progress``) and the refresh rate.
+    """
 
     def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self._last = 0.0
+        self.bar = progress_bar(
+            None,
+            "[granfric fit]",
+            enabled=enabled,
+            delay=0.5,
+            bar_format="{desc} {postfix} [{elapsed}]",
+        )
 
     def update(self, text: str, force: bool = False):
-        now = time.monotonic()
-        if self.enabled and (force or now - self._last > 0.2):
-            self._last = now
-            sys.stderr.write(
-                "\r\x1b[K[granfric fit] " + text
-                if sys.stderr.isatty()
-                else "[granfric fit] " + text + "\n"
-            )
-            sys.stderr.flush()
+        self.bar.set_postfix_str(text, refresh=False)
+        self.bar.update(1)
+        if force:
+            self.bar.refresh()
 
     def close(self):
-        if self.enabled and sys.stderr.isatty():
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        self.bar.close()
 
 
 # ---------------------------------------------------------------------- optimisers
@@ -316,7 +320,7 @@ def fit(
             parameter by a log-uniform factor in [1/2, 2]; the lowest loss is kept.
         seed: seed of the perturbations.
         max_steps: iteration limit per optimiser run.
-        progress: print progress lines on stderr.
+        progress: show a tqdm status line on stderr (only when stderr is a terminal).
         problem: a prebuilt :class:`FitProblem` for the same dataset and settings (reuses
             its compiled functions).
 

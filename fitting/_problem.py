@@ -1,0 +1,419 @@
+"""Weighted residuals of a dataset against the Furukawa–Hayakawa model.
+
+Everything a fit needs is one JAX function of one flat vector θ (``FitProblem.residuals``):
+
+    θ = [log p for p in the free friction parameters] + [scaled nuisance parameters]
+
+The residuals themselves are defined by the residual families of ``fitting._residuals``
+(one per curve family; docs/fitting.md); ``FitProblem`` groups the curves by family through
+the registry ``FAMILY_OF_KIND`` and evaluates the model with two batched solver calls per
+residual evaluation, whatever the number of curves and families:
+
+1. ``jax.vmap`` of the cycle solver over every apparatus the families ask for (each point
+   of a ``period_vs_V``/``amplitude_vs_V`` curve, the apparatus of each time-resolved curve);
+2. ``jax.vmap`` of the trajectory solver over every family's trajectories, at the model
+   times each family computes from the cycles and its nuisances, padded to one length.
+
+Residuals are weighted, r = (model − data)/σ; a point the model cannot produce (steady
+sliding where the data has a period, a failed solve) gets the finite residual ``PENALTY``
+instead of NaN, with zero gradient.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import granfric as gf
+from granfric._params import paper_params_dict
+
+from ._data import Dataset
+from ._residuals import FAMILIES, FAMILY_OF_KIND, Nuisance, huber_residual
+
+#: Friction parameters a fit may free, in θ order, with their units.
+PARAM_NAMES = ("alpha", "b", "F0", "F1", "n")
+PARAM_UNITS = {"alpha": "1/s", "b": "kg/s", "F0": "Mg", "F1": "Mg", "n": ""}
+DEFAULT_FREE = ("alpha", "b", "F0", "F1")
+
+
+def _rows(tree, start, stop):
+    return jax.tree.map(lambda a: a[start:stop], tree)
+
+
+class FitProblem:
+    """A dataset, a choice of free parameters and a method, as one residual function of θ.
+
+    Args:
+        dataset: a loaded :class:`fitting.Dataset` (or any object with ``curves`` and ``g``).
+        free: names of the friction parameters to fit (subset of ``PARAM_NAMES``).
+        init: starting (and, for the others, fixed) values; default the paper's.
+        method: "exact" (event-driven solver) or "smooth" (smoothed ODE).
+        smoothing: smoothing scale of the smooth method.
+
+    Attributes:
+        residuals(θ): weighted residual vector (padded entries are 0), jitted, forward-mode
+            differentiable (the solvers run with ``diffrax.ForwardMode``).
+        theta0: the starting θ (nuisances at their initial values, see ``init_nuisances``).
+        families: the residual families (``fitting._residuals``) holding the curves.
+        nuisances: the nuisance parameters, in θ order (by curve).
+    """
+
+    def __init__(
+        self,
+        dataset: Dataset,
+        free: Sequence[str] = DEFAULT_FREE,
+        init: Mapping[str, float] | None = None,
+        *,
+        method: str = "exact",
+        smoothing: float = 1e-4,
+    ):
+        free = tuple(free)
+        unknown = [name for name in free if name not in PARAM_NAMES]
+        if unknown or not free or len(set(free)) != len(free):
+            raise ValueError(
+                f"free parameters must be distinct names from {', '.join(PARAM_NAMES)}; "
+                f"got {','.join(free) or 'none'}"
+            )
+        if method not in ("exact", "smooth"):
+            raise ValueError(f"method must be 'exact' or 'smooth', got {method!r}")
+        values = paper_params_dict()
+        for name, value in (init or {}).items():
+            if name not in PARAM_NAMES:
+                raise ValueError(f"unknown parameter {name!r} in init; known: {PARAM_NAMES}")
+            values[name] = float(value)
+        gf.FrictionParams(**values)  # checks the start, naming field, value and unit
+        for name in free:
+            if not values[name] > 0:
+                raise ValueError(
+                    f"{name} = {values[name]} {PARAM_UNITS[name]} cannot be fitted in log space; "
+                    "start it at a value > 0"
+                )
+        self.free = free
+        self.start = dict(values)
+        self.method = method
+        self.smoothing = smoothing
+        self.g = float(dataset.g)
+        self.curves = tuple(dataset.curves)
+        if not self.curves:
+            raise ValueError("the dataset has no curves to fit")
+        self._build_families()
+        self._nuis_start = np.zeros(len(self.nuisances) + 1)
+        self._nuis_unit = np.zeros(len(self.nuisances) + 1)
+        self._build_functions()
+        self._set_nuisance_units()
+
+    # ------------------------------------------------------------------ layout (numpy)
+    def _build_families(self):
+        unknown = sorted({c.kind for c in self.curves if c.kind not in FAMILY_OF_KIND})
+        if unknown:
+            raise ValueError(
+                f"no residual for curve kind(s) {', '.join(unknown)}; "
+                f"known: {', '.join(FAMILY_OF_KIND)}"
+            )
+        members = {family: [] for family in FAMILIES}
+        for i, c in enumerate(self.curves):
+            members[FAMILY_OF_KIND[c.kind]].append(i)
+        present = [(family, idx) for family, idx in members.items() if idx]
+        lengths = [
+            self.curves[i].x.size for family, idx in present if family.has_trajectories for i in idx
+        ]
+        floors = [family.min_length for family, _ in present if family.has_trajectories]
+        self.L = max(lengths + floors) if lengths else 0
+        self.families = [
+            family([self.curves[i] for i in idx], idx, self.L) for family, idx in present
+        ]
+        # Where each curve lives: (family number, row in the family).
+        self._where = {}
+        for f, fam in enumerate(self.families):
+            for j, i in enumerate(fam.indices):
+                self._where[i] = (f, j)
+        # Nuisances in θ, ordered by curve; each family's local numbers map to θ slots
+        # (−1, an empty slot, maps to the last entry of the nuisance vector, fixed at 0).
+        entries = sorted(
+            (n.curve, f, local, n)
+            for f, fam in enumerate(self.families)
+            for local, n in enumerate(fam.nuisances)
+        )
+        self.nuisances: list[Nuisance] = [e[3] for e in entries]
+        self._nuisance_home = [(e[1], e[2]) for e in entries]
+        slot = {(f, local): k for k, (f, local) in enumerate(self._nuisance_home)}
+        blank = len(self.nuisances)
+        self._nuis_index = [
+            np.array(
+                [
+                    [slot[(f, int(n))] if n >= 0 else blank for n in row]
+                    for row in fam.nuisance_index
+                ],
+                int,
+            ).reshape(fam.nuisance_index.shape)
+            for f, fam in enumerate(self.families)
+        ]
+        self.n_points = int(sum(c.x.size for c in self.curves))
+        self.n_free = len(self.free)
+        self.theta0 = np.concatenate(
+            [np.log([self.start[n] for n in self.free]), np.zeros(len(self.nuisances))]
+        )
+
+    def _set_nuisance_units(self):
+        """Units from the start's cycles: ``unit_from`` of each nuisance's curve (time
+        offsets in periods, τ0 in slip durations); the curve's x span where the start does
+        not stick-slip."""
+        out = self.evaluate(self.theta0)
+        self.n_residuals = int(sum(np.size(o["r"]) for o in out.values()))
+        for k, n in enumerate(self.nuisances):
+            if n.unit_from is None:
+                continue
+            f, j = self._where[n.curve]
+            block = out[self.families[f].name]
+            period = float(block["period"][j])
+            unit = float(block[n.unit_from][j])
+            if not (math.isfinite(period) and period > 0):
+                unit = float(np.ptp(self.curves[n.curve].x)) or 1.0
+            self.nuisances[k] = dataclasses.replace(n, unit=unit)
+        self._nuis_start = np.array([n.start for n in self.nuisances] + [0.0])
+        self._nuis_unit = np.array([n.unit for n in self.nuisances] + [0.0])
+
+    # ------------------------------------------------------------------ model (JAX)
+    def params_of(self, theta) -> gf.FrictionParams:
+        """The friction parameters at θ (free ones from exp(θ), the others fixed)."""
+        values = dict(self.start)
+        for j, name in enumerate(self.free):
+            values[name] = jnp.exp(theta[j])
+        return gf.FrictionParams(**values)
+
+    def nuisance_values(self, theta) -> np.ndarray:
+        """Nuisance parameters at θ in their units (s or m), in ``self.nuisances`` order."""
+        th = np.asarray(theta)[self.n_free :]
+        return np.array([n.start + n.unit * t for n, t in zip(self.nuisances, th, strict=True)])
+
+    def _build_functions(self):
+        method, smoothing, g, families = self.method, self.smoothing, self.g, self.families
+        adjoint = diffrax.ForwardMode()
+
+        if method == "exact":
+
+            def cycle_fn(p, app):
+                return gf.stick_slip_cycle(p, app, adjoint=adjoint)
+
+            def traj_fn(p, app, ts):
+                return gf.simulate_exact(p, app, ts, adjoint=adjoint)
+
+        else:
+
+            def cycle_fn(p, app):
+                return gf.smooth_cycle(p, app, smoothing=smoothing, adjoint=adjoint)
+
+            def traj_fn(p, app, ts):
+                return gf.simulate_smooth(p, app, ts, smoothing=smoothing, adjoint=adjoint)
+
+        def apparatus(rows):
+            a = jnp.asarray(np.concatenate(rows))
+            if not a.shape[0]:
+                return None
+            return gf.Apparatus(k=a[:, 0], M=a[:, 1], V=a[:, 2], g=jnp.full(a.shape[0], g))
+
+        cycle_apps = apparatus([fam.cycle_apparatus for fam in families])
+        traj_apps = apparatus([fam.trajectory_apparatus for fam in families])
+        cycle_at = np.cumsum([0] + [len(fam.cycle_apparatus) for fam in families])
+        traj_at = np.cumsum([0] + [len(fam.trajectory_apparatus) for fam in families])
+        nuis_index = [jnp.asarray(ix) for ix in self._nuis_index]
+        n_free = self.n_free
+        xs = tuple(jnp.asarray(fam.xs) for fam in families)
+
+        def raw(theta, xs, nuis_start, nuis_unit):
+            """Each family's block (its ``evaluate``) at θ, keyed by family name. With ``xs``
+            other than the data x the residuals are meaningless and the model values are
+            what is wanted (plots, grids)."""
+            p = self.params_of(theta)
+            cycles = jax.vmap(lambda a: cycle_fn(p, a))(cycle_apps)
+            nuis = nuis_start + nuis_unit * jnp.concatenate([theta[n_free:], jnp.zeros(1)])
+            cyc = [_rows(cycles, cycle_at[f], cycle_at[f + 1]) for f in range(len(families))]
+            nus = [nuis[ix] for ix in nuis_index]
+            times = [
+                fam.model_times(p, cyc[f], nus[f], xs[f], g)
+                for f, fam in enumerate(families)
+                if fam.has_trajectories
+            ]
+            traj = None
+            if times:
+                traj = jax.vmap(lambda a, ts: traj_fn(p, a, ts))(traj_apps, jnp.concatenate(times))
+            return {
+                fam.name: fam.evaluate(
+                    p,
+                    cyc[f],
+                    nus[f],
+                    xs[f],
+                    None if traj is None else _rows(traj, traj_at[f], traj_at[f + 1]),
+                    g,
+                )
+                for f, fam in enumerate(families)
+            }
+
+        def flat(out):
+            return jnp.concatenate([jnp.ravel(out[fam.name]["r"]) for fam in families])
+
+        def residuals(theta, huber_scale, nuis_start, nuis_unit):
+            return huber_residual(flat(raw(theta, xs, nuis_start, nuis_unit)), huber_scale)
+
+        def value_and_jac(theta, huber_scale, nuis_start, nuis_unit):
+            def f(th):
+                r = residuals(th, huber_scale, nuis_start, nuis_unit)
+                return r, r
+
+            J, r = jax.jacfwd(f, has_aux=True)(theta)
+            return r, J
+
+        self._raw = jax.jit(raw)
+        self._value_and_jac = jax.jit(value_and_jac)
+        self._residuals_traceable = residuals
+        self._xs = xs
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, theta, xs=None) -> dict:
+        """Every family's block at θ, as numpy arrays, keyed by family name (its ``"r"``
+        residuals, model values, and ``"period"``/``"slip_duration"`` per curve).
+
+        ``xs``: one array per family (its ``xs`` shape), the x at which model values are
+        wanted; default the data x.
+        """
+        xs = self._xs if xs is None else tuple(jnp.asarray(x) for x in xs)
+        out = self._raw(jnp.asarray(theta), xs, self._nuis_start, self._nuis_unit)
+        return {name: {k: np.asarray(v) for k, v in block.items()} for name, block in out.items()}
+
+    def _flat(self, out) -> np.ndarray:
+        return np.concatenate([np.ravel(out[fam.name]["r"]) for fam in self.families])
+
+    def residuals(self, theta, huber_scale=None) -> np.ndarray:
+        """Weighted residual vector at θ (Huber-transformed when ``huber_scale`` is given);
+        padding entries are 0. Computed by the one compiled model evaluation."""
+        r = self._flat(self.evaluate(theta))
+        if huber_scale is None or not math.isfinite(huber_scale):
+            return r
+        return np.asarray(huber_residual(jnp.asarray(r), float(huber_scale)))
+
+    def residual_function(self, huber_scale=None):
+        """The weighted residual vector as a traceable JAX function θ -> r, for optimisers
+        that compile their own loop (optimistix)."""
+        scale = jnp.asarray(math.inf if huber_scale is None else float(huber_scale))
+        nuis_start, nuis_unit = self._nuis_start, self._nuis_unit
+        fn = self._residuals_traceable
+        return lambda theta: fn(theta, scale, nuis_start, nuis_unit)
+
+    def value_and_jacobian(self, theta, huber_scale=None):
+        """(r, J): weighted residuals and their Jacobian ∂r/∂θ (forward mode), numpy."""
+        scale = math.inf if huber_scale is None else float(huber_scale)
+        r, J = self._value_and_jac(
+            jnp.asarray(theta), jnp.asarray(scale), self._nuis_start, self._nuis_unit
+        )
+        return np.asarray(r), np.asarray(J)
+
+    def _curve_residuals(self, out, i):
+        f, j = self._where[i]
+        fam = self.families[f]
+        return fam.curve_residuals(out[fam.name], j)
+
+    # ------------------------------------------------------------------ nuisances
+    def init_nuisances(self, theta, grid: int = 96, refine: int = 12) -> np.ndarray:
+        """Robust start for the nuisance parameters at the friction parameters of θ.
+
+        Each nuisance searched over a period (a time offset) is chosen on a grid over one
+        model period (at θ's parameters, ``grid`` points), then on a finer grid (``refine``
+        points) over the best coarse cell; each one searched over a window (a slip-onset
+        offset τ0) on a grid over ±30 % of the start's slip duration; an additive y offset
+        (a position curve's x offset) is then set to the mean misfit. Curves are independent
+        given the friction parameters, so one evaluation scores a grid point for all curves.
+        """
+        theta = np.array(theta, float)
+        nf = self.n_free
+        if not self.nuisances:
+            return theta
+        curve = np.array([n.curve for n in self.nuisances])
+        primary = np.array([n.search != "mean" for n in self.nuisances])
+        window = np.array([n.search == "window" for n in self.nuisances])
+        centred = {n.curve for n in self.nuisances if n.search == "mean"}
+        out = self.evaluate(theta)
+        period = np.array(
+            [out[self.families[self._where[i][0]].name]["period"][self._where[i][1]] for i in curve]
+        )
+        unit = np.array([n.unit for n in self.nuisances])
+        span = np.where(window, 0.6, np.nan_to_num(period, nan=1.0) / unit)
+
+        def score(u):
+            th = theta.copy()
+            th[nf:][primary] = u[primary]
+            out = self.evaluate(th)
+            cost, mean_y = np.empty(curve.size), np.empty(curve.size)
+            for k, i in enumerate(curve):
+                r, r_y = self._curve_residuals(out, i)
+                ssq = float(np.sum(r**2))
+                cost[k] = ssq - np.sum(r) ** 2 / r.size if i in centred else ssq
+                mean_y[k] = float(np.mean(r_y))
+            return cost, mean_y
+
+        base = theta[nf:].copy()
+        best_u, best_cost = base.copy(), np.full(base.size, np.inf)
+
+        def scan(offsets):
+            nonlocal best_u, best_cost
+            for off in offsets:
+                u = base + off
+                cost, _ = score(u)
+                take = primary & (cost < best_cost)
+                best_u = np.where(take, u, best_u)
+                best_cost = np.where(take, cost, best_cost)
+
+        scan([np.where(window, frac - 0.5, frac) * span for frac in np.arange(grid) / grid])
+        base = best_u.copy()
+        scan([frac * span / grid for frac in np.linspace(-1.0, 1.0, refine)])
+        theta[nf:][primary] = best_u[primary]
+        _, mean_y = score(theta[nf:])
+        for k in np.flatnonzero(~primary):
+            theta[nf + k] -= mean_y[k] / self.nuisances[k].unit
+        return theta
+
+    def _params_numpy(self, theta) -> gf.FrictionParams:
+        values = dict(self.start)
+        for j, name in enumerate(self.free):
+            values[name] = float(np.exp(theta[j]))
+        return gf.FrictionParams(**values)
+
+    # ------------------------------------------------------------------ summaries
+    def curve_summaries(self, theta) -> list[dict]:
+        """Per curve: n, rms weighted residual and rms residual in y units (SI)."""
+        out = self.evaluate(theta)
+        summaries = []
+        for i, c in enumerate(self.curves):
+            r, r_y = self._curve_residuals(out, i)
+            summaries.append(
+                dict(
+                    file=c.file,
+                    kind=c.kind,
+                    n=int(c.x.size),
+                    rms_weighted=float(np.sqrt(np.mean(r**2))),
+                    rms=float(np.sqrt(np.mean(r_y**2))),
+                    y_unit="SI (" + _si_unit(c.kind) + ")",
+                )
+            )
+        return summaries
+
+    def model_curve(self, theta, index: int):
+        """(x, y) of the fitted model for curve ``index``, SI, for plotting: at the data's V
+        for the *_vs_V kinds, on L evenly spaced times (or the loop) for the others."""
+        f, j = self._where[index]
+        fam = self.families[f]
+        xs = list(self._xs)
+        xs[f] = fam.plot_xs(j)
+        out = self.evaluate(theta, xs)
+        return fam.model_curve(out[fam.name], j, self._params_numpy(theta))
+
+
+def _si_unit(kind: str) -> str:
+    from ._data import CURVE_KINDS, SI_UNIT
+
+    return SI_UNIT[CURVE_KINDS[kind].y_dimension]
