@@ -107,7 +107,7 @@ class _Progress:
     """The fit's status on one tqdm line on stderr: run, iteration and loss.
 
     The optimisers report free text (their iteration and loss), so the line is tqdm's
-    description-and-postfix form rather than a bar; tqdm handles the terminal (off when
+    description-only form rather than a bar; tqdm handles the terminal (off when
     stderr is not one, see ``granfric._progress``) and the refresh rate.
     """
 
@@ -117,11 +117,11 @@ class _Progress:
             "[granfric fit]",
             enabled=enabled,
             delay=0.5,
-            bar_format="{desc} {postfix} [{elapsed}]",
+            bar_format="{desc} [{elapsed}]",
         )
 
     def update(self, text: str, force: bool = False):
-        self.bar.set_postfix_str(text, refresh=False)
+        self.bar.set_description_str(f"[granfric fit] {text}", refresh=False)
         self.bar.update(1)
         if force:
             self.bar.refresh()

@@ -1,7 +1,6 @@
 """Synthetic stand-in dataset: every curve kind, made by granfric at the paper's parameters.
 
-``granfric data make-synthetic data/synthetic --force`` (or
-``python -m fitting._data._synthetic``) writes the CSVs and ``dataset.toml`` of
+``granfric data make-synthetic data/synthetic --force`` writes the CSVs and ``dataset.toml`` of
 ``data/synthetic``. Conditions follow the paper: its Fig 2 apparatus (k = 134.7 N/m,
 M = 10.9 g, V = 113.33 µm/s) for the four time series and the friction–velocity loop
 (Fig 4), three drive speeds for the slip velocity (Fig 3), and period and amplitude
@@ -14,7 +13,6 @@ amplitude curves (no ``sigma``: the fit's default is exactly that).
 from __future__ import annotations
 
 import io
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +74,8 @@ def make_curves(seed: int = SEED):
         entry = dict(file=file, kind=kind, x_unit="s", y_unit=y_unit, **base, sigma=sigma)
         entry["note"] = (
             f"synthetic: granfric simulate_exact at the paper's parameters, Fig 2 apparatus; "
-            f"time origin arbitrary (data t = model t - {TIME_ORIGIN} s); Gaussian noise 1% of range"
+            f"time origin arbitrary (data t = model t - {TIME_ORIGIN} s); "
+            "Gaussian noise 1% of range"
         )
         out.append((file, entry, t - TIME_ORIGIN, y))
     # Slip velocity at three drive speeds.
@@ -173,8 +172,3 @@ def make_synthetic(directory: str | Path, *, seed: int = SEED, force: bool = Fal
     atomic_write_text(directory / "dataset.toml", "\n".join(lines) + "\n", force=force)
     return directory
 
-
-if __name__ == "__main__":  # pragma: no cover
-    target = sys.argv[1] if len(sys.argv) > 1 else "data/synthetic"
-    make_synthetic(target, force="--force" in sys.argv)
-    print(f"wrote {target}")
