@@ -95,7 +95,7 @@ def _slip(*, u0_offset, w0, F1_i, alpha_s, n, a, beta, s_max=1e4):
         dense_output=True,
     )
     if sol.status != 1 or len(sol.t_events[0]) == 0:
-        raise RuntimeError("the slip did not re-stick (steady sliding?): not a stick-slip recording")
+        raise RuntimeError("the slip did not re-stick (steady sliding?): not stick-slip")
     s_end = float(sol.t_events[0][0])
     peaks = [s for s in sol.t_events[1] if s <= s_end]
     # the force maximum: the highest of the dF/dt = 0 maxima (0: the onset itself)
@@ -199,6 +199,7 @@ def synthetic_recording(
             if cV == 0.0:
                 S = need / load_rate
             else:
+
                 def excess(S):
                     X = float(_creep_displacement(S, S, tau_c, cV))
                     return load_rate * S - k * X / Mg - need

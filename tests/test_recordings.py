@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import pytest
-
 from recordings import synthetic_recording
 from reference import reference_cycle
 
@@ -46,7 +45,7 @@ def test_random_thresholds_and_continuity():
     assert np.all(F1s > 0) and F1s.std() > 0.05
     immediate = 0
     prev_restick = PAPER["F0"]
-    for e, F1_i in zip(rec["events"], F1s):
+    for e, F1_i in zip(rec["events"], F1s, strict=True):
         thr = PAPER["F0"] + F1_i
         if prev_restick >= thr:  # threshold already passed: slip at once from the re-stick
             immediate += 1
@@ -81,7 +80,7 @@ def test_creep_rounds_the_ramp_within_its_bound():
     tau_c = 0.1 * PAPER["F1"] / rate
     bound = c * FIG2["V"] * tau_c * FIG2["k"] / Mg  # k X_c(onset) / (M g) at most
     t, F = rec["t"], rec["F_clean"]
-    for prev, e, F1_i in zip(rec["events"][:-1], rec["events"][1:], rec["F1"][1:]):
+    for prev, e, F1_i in zip(rec["events"][:-1], rec["events"][1:], rec["F1"][1:], strict=True):
         assert e["F_onset"] == pytest.approx(
             PAPER["F0"] + F1_i + PAPER["b"] * c * FIG2["V"] / Mg, abs=1e-12
         )
