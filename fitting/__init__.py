@@ -12,6 +12,9 @@ from ._dataset import DatasetError as DatasetError
 from ._dataset import dataset_hash as dataset_hash
 from ._dataset import load_dataset as load_dataset
 from ._dataset import read_xy as read_xy
+from ._recordings._catalogue import EventCatalogue as EventCatalogue
+from ._recordings._catalogue import RecordingError as RecordingError
+from ._recordings._catalogue import catalogue_events as catalogue_events
 from ._units import CURVE_KINDS as CURVE_KINDS
 from ._units import UNITS as UNITS
 from ._units import CurveKind as CurveKind
