@@ -186,8 +186,7 @@ def check_recording(t, F) -> tuple[np.ndarray, np.ndarray]:
     F = np.array(F, dtype=np.float64)
     if t.ndim != 1 or F.ndim != 1 or t.shape != F.shape:
         raise RecordingError(
-            f"time and force must be 1-D arrays of one length, got shapes {t.shape} and "
-            f"{F.shape}"
+            f"time and force must be 1-D arrays of one length, got shapes {t.shape} and {F.shape}"
         )
     if t.size < MIN_SAMPLES:
         raise RecordingError(f"recording has {t.size} samples; at least {MIN_SAMPLES} needed")
@@ -231,7 +230,8 @@ def _check_apparatus(k, M, V, g):
     for name, value, unit in (("k", k, "N/m"), ("M", M, "kg"), ("V", V, "m/s"), ("g", g, "m/s^2")):
         if value is None:
             raise RecordingError(f"{name} ({unit}) is needed to catalogue a recording")
-        if not (isinstance(value, int | float | np.floating) and math.isfinite(value) and value > 0):
+        number = isinstance(value, int | float | np.floating | np.integer)
+        if not (number and math.isfinite(value) and value > 0):
             raise RecordingError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
     return float(k), float(M), float(V), float(g)
 
@@ -438,8 +438,7 @@ def catalogue_events(
     reason = None
     if not complete:
         reason = (
-            f"no complete slip events: no drop of the denoised force exceeds min_drop = "
-            f"{h:.3g} M g"
+            f"no complete slip events: no drop of the denoised force exceeds min_drop = {h:.3g} M g"
             if not rows
             else f"no complete slip events ({n_start} cut by the start, {n_end} by the end)"
         )
@@ -486,7 +485,8 @@ def _measure(t, F_s, v, idx, typ, pending, *, h, delta, smooth, rate):
         p, q = idx[j], idx[j + 1]
         q_pending = pending == -1 and j + 1 == len(idx) - 1
         p_next = idx[j + 2] if j + 2 < len(idx) else n - 1
-        left = prev_restick if prev_restick is not None else (prev_min if prev_min is not None else 0)
+        left = prev_restick if prev_restick is not None else prev_min
+        left = 0 if left is None else left
         flags = []
 
         # ramp before the peak -> onset
