@@ -33,6 +33,7 @@ SUBCOMMANDS = {
     "phase-diagram": "fitting._cli_sweep",
     "figures": "fitting._cli_figures",
     "reproduce": "fitting._cli_reproduce",
+    "events": "fitting._cli_events",
 }
 
 
