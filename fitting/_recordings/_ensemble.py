@@ -98,6 +98,12 @@ def _toml(value):
     return repr(float(value))
 
 
+def _toml_item(value):
+    if isinstance(value, float) and math.isnan(value):
+        return "nan"
+    return _toml(str(value) if value is None else value)
+
+
 def _stem(file):
     name = Path(file or "recording").name
     for suffix in (".gz", ".csv"):
@@ -149,7 +155,8 @@ def ensemble_entries(catalogues: Sequence[EventCatalogue]):
             )
         )
         period, p_sd, amp, a_sd = cycle_point(cat)
-        points.setdefault((cat.k, cat.M), []).append((cat.V, period, p_sd, amp, a_sd, cat.file, n_ok))
+        point = (cat.V, period, p_sd, amp, a_sd, cat.file, n_ok)
+        points.setdefault((cat.k, cat.M), []).append(point)
     for (k, M), pts in points.items():
         pts = sorted(pts)
         groups = [[]]
@@ -257,10 +264,7 @@ def write_ensemble_dataset(
             if value is None:
                 continue
             if isinstance(value, list):
-                items = ", ".join(
-                    "nan" if isinstance(v, float) and math.isnan(v) else _toml(str(v) if v is None else v)
-                    for v in value
-                )
+                items = ", ".join(_toml_item(v) for v in value)
                 lines.append(f"{key} = [{items}]")
             else:
                 lines.append(f"{key} = {_toml(value)}")
