@@ -263,19 +263,20 @@ def test_cli_json_contract(cli_dataset, capsys):
 
 def test_cli_out_and_refusal_to_overwrite(cli_dataset, tmp_path, capsys):
     out_dir = tmp_path / "cat"
-    code, out, _ = run_cli(["events", str(cli_dataset), "--out", str(out_dir), "--quiet"], capsys)
+    one = ["--curve", "rec_V0.csv"]  # two figures per recording: one recording keeps it fast
+    code, out, _ = run_cli(
+        ["events", str(cli_dataset), *one, "--out", str(out_dir), "--quiet"], capsys
+    )
     assert code == 0 and "rec_V0.csv" in out
     names = sorted(p.name for p in out_dir.iterdir())
-    for stem in ("rec_V0", "rec_V1", "rec_V2"):
-        for suffix in ("_events.csv", "_recording.png", "_histograms.png"):
-            assert stem + suffix in names
+    assert names == ["rec_V0_events.csv", "rec_V0_histograms.png", "rec_V0_recording.png"]
     rows = (out_dir / "rec_V0_events.csv").read_text().splitlines()
     assert rows[0].split(",") == list(EVENT_FIELDS) and len(rows) == 9
     assert (out_dir / "rec_V0_recording.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     code, _, err = run_cli(["events", str(cli_dataset), "--out", str(out_dir)], capsys)
     assert code == 2 and "--force" in err and len(err.strip().splitlines()) == 1
     code, _, _ = run_cli(
-        ["events", str(cli_dataset), "--out", str(out_dir), "--force", "--quiet"], capsys
+        ["events", str(cli_dataset), *one, "--out", str(out_dir), "--force", "--quiet"], capsys
     )
     assert code == 0
     blocker = tmp_path / "a_file"

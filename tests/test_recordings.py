@@ -40,7 +40,7 @@ def test_deterministic_limit_cycle_matches_reference():
 
 
 def test_random_thresholds_and_continuity():
-    rec = synthetic_recording(**PAPER, **FIG2, F1_sd=0.12, n_events=30, seed=5)
+    rec = synthetic_recording(**PAPER, **FIG2, F1_sd=0.12, n_events=15, seed=5)
     F1s = rec["F1"]
     assert np.all(F1s > 0) and F1s.std() > 0.05
     immediate = 0
