@@ -67,6 +67,8 @@ SPIKE_SIGMAS = 6.0
 DROP_SIGMAS = 6.0
 #: Onset and re-stick: the force is on a ramp while within this many sd (of F_s) of it.
 ONSET_SIGMAS = 3.0
+#: The slider counts as still while v is below this many velocity-noise sd (or V / 10).
+STILL_SIGMAS = 5.0
 #: Fraction of a stick next to a slip that its ramp line is fitted to: local, so that a
 #: ramp curved by creep is followed to the onset.
 RAMP_FRACTION = 0.15
@@ -430,8 +432,19 @@ def catalogue_events(
         return _empty(base, "noise sd is zero: pass min_drop")
 
     idx, typ, pending = zigzag(F_s, h)
-    rows = _measure(t, F_s, v, idx, typ, pending, h=h, delta=ONSET_SIGMAS * sd_s,
-                    smooth=int(smooth), rate=k * V / Mg)  # fmt: skip
+    # velocity noise: the force noise through the smoothing and the derivative (white noise;
+    # the recordings' noise is correlated and gives ~1.6 times this on their sticks)
+    box = np.ones(int(smooth)) / smooth
+    kernel = np.convolve(box, box)
+    dkernel = (np.r_[kernel, 0.0, 0.0] - np.r_[0.0, 0.0, kernel]) / (2.0 * np.median(np.diff(t)))
+    sd_v = (Mg / k) * sd * float(np.sqrt(np.sum(dkernel**2)))
+    rows = _measure(
+        t, F_s, v, idx, typ, pending,
+        delta=ONSET_SIGMAS * sd_s,
+        v_still=max(STILL_SIGMAS * sd_v, 0.1 * V),
+        smooth=int(smooth),
+        rate=k * V / Mg,
+    )  # fmt: skip
     complete = [r for r in rows if r["cut"] is None]
     n_start = sum(r["cut"] == "start" for r in rows)
     n_end = sum(r["cut"] == "end" for r in rows)
@@ -470,7 +483,7 @@ def _ramp_length(stick: int, smooth: int) -> int:
     return int(min(max(RAMP_FRACTION * stick, 10 * smooth), 0.45 * stick))
 
 
-def _measure(t, F_s, v, idx, typ, pending, *, h, delta, smooth, rate):
+def _measure(t, F_s, v, idx, typ, pending, *, delta, v_still, smooth, rate):
     """One row per maximum -> minimum pair of the zig-zag (see the module docstring)."""
     n = t.size
     guard = 2 * smooth
@@ -499,6 +512,11 @@ def _measure(t, F_s, v, idx, typ, pending, *, h, delta, smooth, rate):
             deficit = mean + slope * (t[seg] - tc) - F_s[seg]
             on = np.flatnonzero(deficit <= delta)
             i_on = hi_b + int(on[-1]) if on.size else hi_b
+            # where the velocity is resolved (fast drives), it may show the start earlier
+            i_vpk = hi_b + int(np.argmax(v[hi_b : q + 1]))
+            still = np.flatnonzero(v[hi_b : i_vpk + 1] <= v_still)
+            if still.size:
+                i_on = min(i_on, hi_b + int(still[-1]))
             if not SLOPE_RANGE[0] <= slope / rate <= SLOPE_RANGE[1]:
                 flags.append("ramp_slope")
         else:
@@ -518,6 +536,10 @@ def _measure(t, F_s, v, idx, typ, pending, *, h, delta, smooth, rate):
             excess = F_s[seg] - (mean + slope * (t[seg] - tc))
             within = np.flatnonzero(excess <= delta)
             i_rs = q + int(within[0]) if within.size else lo_a
+            # ... and the slider still moving after the force has met the ramp
+            stopped = np.flatnonzero(v[q : hi_a + 1] <= v_still)
+            if stopped.size:
+                i_rs = max(i_rs, q + int(stopped[0]))
             if not SLOPE_RANGE[0] <= slope / rate <= SLOPE_RANGE[1]:
                 if "ramp_slope" not in flags:
                     flags.append("ramp_slope")
