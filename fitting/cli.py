@@ -10,6 +10,7 @@ Subcommands (SI units throughout):
     granfric figures          the paper's figures from simulation
     granfric fit              fit friction parameters to a dataset
     granfric data import-wpd  add a WebPlotDigitizer export to a dataset
+    granfric events           catalogue the slip events of recorded force series
 
 Errors in flags or values print one line and exit with status 2; no traceback.
 """
