@@ -3,8 +3,9 @@
 The data half lives here: the dataset format (``docs/dataset-format.md``), its loader and
 the WebPlotDigitizer importer, and the slip-event catalogue of recordings
 (``catalogue_events``, docs/events.md); they do not import the model, so data can be
-checked, imported and catalogued without JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
-docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
+checked, imported and catalogued without JAX. The fit half (``fit``, ``FitProblem``,
+``FitResult``; docs/fitting.md) imports granfric and JAX, lazily, on first use of those
+names.
 """
 
 from ._dataset import Curve as Curve
