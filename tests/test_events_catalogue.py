@@ -13,8 +13,10 @@ import sys
 import numpy as np
 import pytest
 from recordings import synthetic_recording
+from reference import reference_cycle, slip_profile
 
 import fitting
+from fitting._recordings import _ensemble
 from fitting._recordings._catalogue import EVENT_FIELDS, RecordingError
 from fitting.cli import main
 
@@ -205,6 +207,42 @@ def test_catalogue_needs_no_jax():
         "assert 'jax' not in sys.modules, 'jax imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_ensemble_curves_of_the_deterministic_cycle_match_the_reference():
+    # F1_sd = 0: every event is the reference limit cycle's slip
+    cyc = reference_cycle(**PAPER, **FIG2)
+    rec = synthetic_recording(**PAPER, **FIG2, n_events=15, seed=4, noise=NOISE,
+                              spike_rate=0.002, spike_size=15 * NOISE)  # fmt: skip
+    cat = fitting.catalogue_events(rec["t"], rec["F"], **FIG2)
+    period, _, amplitude, _ = _ensemble.cycle_point(cat)
+    assert period == pytest.approx(cyc["period"], rel=3e-4)  # reached 3e-5
+    assert amplitude == pytest.approx(cyc["amplitude"], rel=0.01)  # reached 0.2 %
+    # mean slip velocity against the reference profile, shifted by the catalogue's mean
+    # onset delay: within 8 % of v_max (reached 4 %)
+    tau, v, v_sd, n = _ensemble.slip_velocity_ensemble(cat)
+    assert n == 15 and np.all(v_sd > 0)
+    delay = np.mean(cat.events["t_onset"] - np.array([e["t_onset"] for e in rec["events"]]))
+    _, v_ref, _ = slip_profile(cyc, np.clip(tau + delay, 0.0, cyc["slip_duration"]))
+    assert np.max(np.abs(v - v_ref)) < 0.08 * cyc["v_max"]
+
+
+def test_friction_velocity_loop_matches_the_reference_friction():
+    cyc = reference_cycle(**PAPER, **FIG2)
+    rec = synthetic_recording(**PAPER, **FIG2, n_events=6, seed=4)
+    cat = fitting.catalogue_events(rec["t"], rec["F"], **FIG2)
+    v_mean, F_mean, _, n = _ensemble.friction_velocity_ensemble(cat)
+    phase = np.linspace(0.0, 1.0, _ensemble.LOOP_POINTS)
+    on_true = np.array([e["t_onset"] for e in rec["events"]])
+    F_ref = []
+    for i in range(n):
+        t = cat.events["t_onset"][i] + phase * cat.events["slip_duration"][i]
+        _, _, F = slip_profile(cyc, np.clip(t - on_true[i], 0.0, cyc["slip_duration"]))
+        F_ref.append(F / (FIG2["M"] * 9.81))
+    err = F_mean - np.mean(F_ref, axis=0)
+    # the smoothed acceleration blurs the sudden stop at re-stick: the last 20 % of the slip
+    # is off by up to 0.1 M g (docs/events.md); before it within 0.015 (reached 0.007)
+    assert np.max(np.abs(err[phase <= 0.8])) < 0.015
 
 
 # ------------------------------------------------------------------------------- CLI
