@@ -247,21 +247,21 @@ def running_median5(x: np.ndarray) -> np.ndarray:
 
 
 def noise_sd(F: np.ndarray) -> float:
-    """Robust noise sd of a series: 1.4826 MAD of the first differences / sqrt(2).
+    """Robust noise sd of a series: 1.4826 MAD of the second differences / sqrt(6).
 
-    The ramps and slips shift the differences little (a stick is most of a recording and
-    its differences share one mean, which the median removes). For a quantised signal
-    whose differences are mostly zero the MAD is zero; then the sd of the differences
-    between their 5th and 95th percentiles is used.
+    Second differences F[i+1] - 2 F[i] + F[i-1] cancel the ramps and most of a smooth
+    oscillation (first differences would count a fast-moving signal as noise); the median
+    ignores the few samples at slip corners and spikes. For a quantised signal whose
+    second differences are mostly zero the MAD is zero; then the sd of those between their
+    5th and 95th percentiles is used.
     """
-    d = np.diff(F)
-    centre = np.median(d)
-    mad = float(np.median(np.abs(d - centre)))
+    d = F[2:] - 2.0 * F[1:-1] + F[:-2]
+    mad = float(np.median(np.abs(d - np.median(d))))
     if mad > 0:
-        return 1.4826 * mad / math.sqrt(2.0)
+        return 1.4826 * mad / math.sqrt(6.0)
     lo, hi = np.percentile(d, [5, 95])
     core = d[(d >= lo) & (d <= hi)]
-    return float(np.std(core)) / math.sqrt(2.0)
+    return float(np.std(core)) / math.sqrt(6.0)
 
 
 def despike(F: np.ndarray, sd: float) -> tuple[np.ndarray, np.ndarray]:
