@@ -356,3 +356,9 @@ def test_cli_bad_inputs(cli_dataset, tmp_path, capsys):
     assert code == 0
     curve = json.loads(out)["curves"][0]
     assert curve["n_events"] == 0 and curve["summary"]["reason"].startswith("flat signal")
+    # absurd values load (they are finite) but are refused by the catalogue: exit 2
+    huge = dict(t=t, F=np.where(np.arange(t.size) == 7, 1e300, 0.3 + 0.01 * t))
+    bad = write_dataset(tmp_path / "huge", [("huge.csv", huge, 1e-4)])
+    code, _, err = run_cli(["events", str(bad), "--json"], capsys)
+    assert code == 2 and "huge.csv" in err and "absurd" in err
+    assert len(err.strip().splitlines()) == 1
