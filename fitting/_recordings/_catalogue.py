@@ -12,7 +12,7 @@ Steps (each a function below):
    are replaced by that median (isolated impulsive spikes; a 5-point median keeps a
    monotone slip edge intact).
 3. Denoise: a centred moving average of ``smooth`` samples, F_s; the slider velocity is
-   v = V - (M g / k) dF_s/dt.
+   v = V - (M g / k) dF/dt of F_s smoothed once more (a derivative amplifies noise).
 4. Detect: a hysteresis (zig-zag) pass over F_s records alternating maxima and minima
    whose swings exceed ``min_drop``; each maximum followed by a minimum is a slip.
 5. Measure: a straight line is fitted to the stick ramp just before the peak and another
@@ -20,7 +20,10 @@ Steps (each a function below):
    deficit below the ramp, D = ramp - F_s = (k/Mg) (slider displacement since the ramp
    left off), only grows through the slip; the onset is the last sample before the trough
    whose deficit is at most ``ONSET_SIGMAS`` sd of F_s, and the re-stick is the first
-   sample after the trough within that distance of the following ramp.
+   sample after the trough within that distance of the following ramp. Where the
+   velocity is resolved (fast drives), an onset is moved earlier to where the slider last
+   rested before the velocity peak, and a re-stick later to where it first rests again
+   (v below ``STILL_SIGMAS`` velocity-noise sd, or V / 10).
 """
 
 from __future__ import annotations
@@ -421,6 +424,8 @@ def catalogue_events(
             raise RecordingError(f"min_drop must be > 0 (units of M g), got {min_drop!r}")
         h = float(min_drop)
 
+    for series in (t, F, F_s, v):
+        series.flags.writeable = False
     base = dict(
         file=file, k=k, M=M, V=V, g=g, noise_sd=sd, min_drop=h,
         n_spikes=int(spikes.sum()), smooth=int(smooth), t=t, F=F, F_smooth=F_s, v=v,
