@@ -170,7 +170,9 @@ def run(args) -> int:
 
 
 def _fmt(x, spec):
-    return "-" if x is None or x != x else format(x, spec)
+    if x is None or x != x:
+        return format("-", ">" + spec.split(".")[0])
+    return format(x, spec)
 
 
 def _table(catalogues) -> str:
