@@ -139,6 +139,16 @@ def test_events_cut_by_either_end_are_left_out(noisy):
     assert (cat.n_cut_start, cat.n_cut_end, len(cat)) == (0, 0, 27)
 
 
+def test_slip_segment_runs_from_onset_to_restick(noisy):
+    _, cat = noisy
+    seg = cat.slip(5)
+    assert seg["tau"][0] == 0.0
+    assert seg["tau"][-1] == pytest.approx(cat.events["slip_duration"][5], abs=1e-12)
+    assert seg["F_smooth"][0] == cat.events["F_onset"][5]
+    assert seg["F_smooth"][-1] == cat.events["F_restick"][5]
+    assert seg["v"].max() == cat.events["v_peak"][5]
+
+
 def test_deflection_series_gives_the_same_catalogue(noisy):
     rec, cat = noisy
     dx = rec["F"] * FIG2["M"] * 9.81 / FIG2["k"]

@@ -145,6 +145,20 @@ class EventCatalogue:
         """Event ``i`` as a dict of plain Python values (NaN becomes None)."""
         return {name: _plain(self.events[name][i]) for name in EVENT_FIELDS}
 
+    def slip(self, i: int) -> dict:
+        """The recorded slip of event ``i``, onset to re-stick, as read-only arrays.
+
+        Returns:
+            dict with ``tau`` (s since the onset), ``F`` (despiked force, units of M g),
+            ``F_smooth`` (denoised force) and ``v`` (slider velocity, m/s).
+        """
+        on, _, _, rs = (int(j) for j in self.index[i])
+        part = slice(on, rs + 1)
+        return dict(
+            tau=self.t[part] - self.t[on], F=self.F[part], F_smooth=self.F_smooth[part],
+            v=self.v[part],
+        )  # fmt: skip
+
     def as_json(self) -> dict:
         """``{"file", "k", "M", "V", "n_events", "events", "summary"}``, JSON-ready."""
         return {
