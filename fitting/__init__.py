@@ -4,7 +4,8 @@ The data half (``fitting._data``): the dataset format (``docs/dataset-format.md`
 loader and the WebPlotDigitizer importer. Reading a dataset does not import the model, so
 data can be checked without JAX; writing one (the importer) loads the model package's
 atomic writer, and with it JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
-docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
+docs/fitting.md) imports granfric and JAX, lazily, on first use of those names. The
+slip-event catalogue of recordings (``catalogue_events``, docs/events.md) is numpy only too.
 """
 
 from ._data import CURVE_KINDS as CURVE_KINDS
@@ -19,6 +20,9 @@ from ._data import import_wpd as import_wpd
 from ._data import load_dataset as load_dataset
 from ._data import make_synthetic as make_synthetic
 from ._data import read_xy as read_xy
+from ._recordings._catalogue import EventCatalogue as EventCatalogue
+from ._recordings._catalogue import RecordingError as RecordingError
+from ._recordings._catalogue import catalogue_events as catalogue_events
 
 _FIT_NAMES = {
     "fit": "._optimise",
