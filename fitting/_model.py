@@ -471,7 +471,17 @@ class FitProblem:
         r, J = self._value_and_jac(
             jnp.asarray(theta), jnp.asarray(scale), self._nuis_start, self._nuis_unit
         )
-        return np.asarray(r), np.asarray(J)
+        r, J = np.asarray(r), np.asarray(J)
+        # The solvers' derivative checks give NaN rather than raising (granfric._checks),
+        # e.g. for an event time at a grazing event, which has no derivative.
+        if not np.all(np.isfinite(J)):
+            p = self._params_numpy(theta)
+            values = ", ".join(f"{n}={float(getattr(p, n)):.6g}" for n in PARAM_NAMES)
+            raise FloatingPointError(
+                f"the Jacobian of the residuals is not finite at {values} "
+                f"({int(np.sum(~np.all(np.isfinite(J), axis=1)))} residuals affected)"
+            )
+        return r, J
 
     def _per_curve(self, theta):
         out = self.evaluate(theta)

@@ -131,6 +131,9 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in ("sweep", "phase-diagram"):
         use_all_cpu_cores()
+    import granfric
+
+    granfric.enable_compilation_cache()  # GRANFRIC_CACHE_DIR, or GRANFRIC_NO_CACHE=1 for none
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

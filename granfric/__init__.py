@@ -7,7 +7,9 @@ ODE; both are JAX-differentiable and vmappable.
 
 Importing granfric enables JAX's float64 mode (``jax_enable_x64``): every result a user sees
 is double precision. Set the environment variable ``GRANFRIC_NO_X64=1`` before import to
-leave JAX's setting alone.
+leave JAX's setting alone. Importing granfric changes no other JAX setting; in particular
+the on-disk compilation cache is on only after :func:`enable_compilation_cache` (which the
+``granfric`` command line calls at start-up).
 """
 
 import importlib.metadata as _metadata
@@ -18,6 +20,7 @@ import jax as _jax
 if _os.environ.get("GRANFRIC_NO_X64", "") not in ("1", "true", "yes"):
     _jax.config.update("jax_enable_x64", True)
 
+from ._cache import enable_compilation_cache as enable_compilation_cache
 from ._critical import critical_velocity as critical_velocity
 from ._dimensionless import Dimensionless as Dimensionless
 from ._dimensionless import force_scale as force_scale

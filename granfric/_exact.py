@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from ._checks import status_reported_checks
 from ._dimensionless import (
     Dimensionless,
     force_scale,
@@ -449,7 +450,8 @@ def stick_slip_cycle(
         A. Furukawa and H. Hayakawa, "A Simple Model for Sheared Granular Layers", Eqs. (2)–(6).
     """
     opts = SolverOptions(solver, rtol, atol, max_steps, max_segments, adjoint)
-    return _cycle_si(params, apparatus, opts)
+    with status_reported_checks():  # failures are reported in ``status``
+        return _cycle_si(params, apparatus, opts)
 
 
 @eqx.filter_jit
@@ -566,4 +568,5 @@ def simulate_exact(
     """
     opts = SolverOptions(solver, rtol, atol, 4096, 24, adjoint)
     ts = jnp.atleast_1d(jnp.asarray(ts, dtype=float))
-    return _trajectory(params, apparatus, ts, opts, max_steps)
+    with status_reported_checks():  # a failed solve is reported as NaN
+        return _trajectory(params, apparatus, ts, opts, max_steps)

@@ -48,6 +48,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._checks import status_reported_checks
 from ._dimensionless import (
     Dimensionless,
     force_scale,
@@ -210,7 +211,10 @@ def simulate_smooth(
     """
     opts = SmoothOptions(smoothing, relaxation, solver, rtol, atol, max_steps, adjoint)
     ts = jnp.atleast_1d(jnp.asarray(ts, dtype=float))
-    return _simulate(params, apparatus, ts, opts)
+    if not isinstance(ts, jax.core.Tracer) and bool(jnp.any(ts < 0)):
+        raise ValueError(f"ts must be times >= 0 s (from the start, relaxed at rest); got {ts}")
+    with status_reported_checks():  # a failed solve is reported as NaN
+        return _simulate(params, apparatus, ts, opts)
 
 
 # --- cycle observables of a smoothed run ------------------------------------------------
