@@ -87,6 +87,9 @@ def add_parser(sub) -> None:
         add_model_flags(p, apparatus=False)
         p.add_argument("--out", required=True, help="output file (.csv or .npz)")
         _add_run_flags(p)
+        from ._distributed import add_flags
+
+        add_flags(p)
         p.set_defaults(run=run_sweep)
     if "vc" not in sub.choices:
         p = sub.add_parser(
@@ -150,7 +153,7 @@ def _check_speeds(args) -> None:
         _fail(args.command, f"--chunk-size = {args.chunk_size} must be >= 1")
 
 
-def _check_out(args, allowed) -> Path:
+def _check_out(args, allowed, *, check_exists: bool = True) -> Path:
     out = Path(args.out)
     if out.suffix.lower() not in allowed:
         _fail(
@@ -158,7 +161,7 @@ def _check_out(args, allowed) -> Path:
             f"--out {args.out!r}: unknown extension {out.suffix or '(none)'!r}; "
             f"expected one of {', '.join(allowed)}",
         )
-    if out.exists() and not args.force:
+    if check_exists and out.exists() and not args.force:
         _fail(args.command, f"{out} exists; pass --force to overwrite it")
     return out
 
@@ -223,7 +226,10 @@ def run_sweep(args) -> int:
             _fail(args.command, f"--k value {i + 1} = {k!r} N/m must be > 0")
     _check_positive(args, M=args.M)
     _check_speeds(args)
-    out = _check_out(args, SWEEP_FORMATS)
+    import jax
+
+    writer = jax.process_index() == 0  # with several processes, process 0 writes the table
+    out = _check_out(args, SWEEP_FORMATS, check_exists=writer)
 
     start = time.perf_counter()
     V = np.geomspace(args.V_min, args.V_max, args.n_V)
@@ -236,6 +242,8 @@ def run_sweep(args) -> int:
         chunk_size=args.chunk_size,
         progress=not args.no_progress,
     )
+    if not writer:
+        return 0
     data = _npz_bytes(table) if out.suffix.lower() == ".npz" else _csv_bytes(table)
     try:
         atomic_write_bytes(out, data, force=args.force)

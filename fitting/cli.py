@@ -129,12 +129,16 @@ def use_all_cpu_cores() -> None:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in ("sweep", "phase-diagram"):
-        use_all_cpu_cores()
-    import granfric
-
-    granfric.enable_compilation_cache()  # GRANFRIC_CACHE_DIR, or GRANFRIC_NO_CACHE=1 for none
     try:
+        if argv and argv[0] in ("sweep", "phase-diagram"):
+            use_all_cpu_cores()
+        if argv and argv[0] == "sweep":  # before granfric is imported (fitting._distributed)
+            from fitting._distributed import initialize_from_argv
+
+            initialize_from_argv(argv[0], argv[1:])
+        import granfric
+
+        granfric.enable_compilation_cache()  # GRANFRIC_CACHE_DIR; GRANFRIC_NO_CACHE=1: none
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.run(args) or 0)

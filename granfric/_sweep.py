@@ -11,6 +11,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ._exact import stick_slip_cycle
@@ -106,6 +107,12 @@ def sweep(
     JAX devices along the batch axis (``jax.sharding`` mesh, ``jax.shard_map``), so the same
     call uses every device of a multi-device or multi-host setup.
 
+    Several processes (hosts): call ``jax.distributed.initialize`` in each before importing
+    granfric, then make the same ``sweep`` call in every process. ``jax.devices()`` is then
+    every process's devices; each process solves the points of its own devices' shards,
+    and every process returns the whole result (gathered after each chunk). See
+    docs/distributed.md.
+
     A point whose inputs are invalid or whose solve failed is flagged in ``status`` (see
     ``STATUSES``) with NaN observables; the rest of the batch is unaffected. (Invalid
     concrete values are already refused when the parameter objects are made.)
@@ -119,8 +126,9 @@ def sweep(
         rtol, atol: solver tolerances (dimensionless), as in :func:`stick_slip_cycle`. The
             sweep default (1e-7) is looser than a single call's (1e-8): observables are
             still accurate to ~1e-7 relative and large sweeps run twice as fast.
-        shard: shard each chunk over ``jax.devices()``.
-        progress: show a progress bar on stderr for sweeps taking more than a second.
+        shard: shard each chunk over ``jax.devices()`` (all processes' devices).
+        progress: show a progress bar on stderr for sweeps taking more than a second
+            (process 0 only).
 
     Returns:
         A :class:`Cycle` whose fields are numpy arrays of the broadcast shape.
@@ -138,11 +146,12 @@ def sweep(
     wanted = min(chunk_size, 1 << max(n - 1, 1).bit_length())
     chunk = max(n_dev, int(math.ceil(wanted / n_dev)) * n_dev)
     sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if shard and n_dev > 1 else None
+    multi_process = jax.process_count() > 1
     out = {
         name: np.empty(n, dtype=np.int64 if name in ("regime_code", "status") else float)
         for name in _FIELDS
     }
-    bar = ProgressBar(n, "sweep", enabled=progress)
+    bar = ProgressBar(n, "sweep", enabled=progress and jax.process_index() == 0)
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
 
@@ -150,7 +159,11 @@ def sweep(
             part = x[start:stop]
             if stop - start < chunk:  # pad with the chunk's first point; dropped below
                 part = np.concatenate([part, np.repeat(part[:1], chunk - (stop - start))])
-            return part if sharding is None else jax.device_put(part, sharding)
+            if sharding is None:
+                return part
+            if multi_process:  # every process holds all points; it places its own shards
+                return jax.make_array_from_callback(part.shape, sharding, lambda i: part[i])
+            return jax.device_put(part, sharding)
 
         p_chunk = jax.tree.map(take, flat_params)
         a_chunk = jax.tree.map(take, flat_apparatus)
@@ -158,6 +171,8 @@ def sweep(
             result = _batched_cycle(p_chunk, a_chunk, rtol, atol)
         else:
             result = _sharded_cycle(rtol, atol, n_dev)(p_chunk, a_chunk)
+        if multi_process and sharding is not None:  # every process gets the whole chunk
+            result = multihost_utils.process_allgather(result, tiled=True)
         for name in _FIELDS:
             out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
         bar.update(stop)
