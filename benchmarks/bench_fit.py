@@ -1,18 +1,26 @@
-"""Fit benchmarks (run: python benchmarks/bench_fit.py).
+"""Fit benchmarks (run: python benchmarks/bench_fit.py [--quick] [--dataset DIR]).
 
 1. Whole process: ``granfric fit data/synthetic --json`` in a subprocess, all four
-   parameters free, requirement < 60 s on 2 cores (import, load, compile, fit, uncertainty).
+   parameters free (import, load, compile, fit, uncertainty), three times: without the
+   compilation cache (``GRANFRIC_NO_CACHE=1``), with an empty cache (cold: compiles and
+   stores) and again with that cache (warm: loads the executables). Requirements: cold
+   <= 25 s, warm <= 8 s and <= 0.35x cold, on 2 cores. The cache's size is printed.
 2. Value and gradient of the loss against the loss alone, after compilation,
    requirement <= 5x. The gradient is Jᵀr from the forward-mode Jacobian (the solvers run
    with diffrax.ForwardMode); reverse mode through the exact solver was measured ~24x the
    value on one trajectory (see docs/fitting.md).
+
+``--quick`` skips the run without cache and item 2 (a smoke test of the script).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,25 +29,43 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def bench_process():
+def bench_process(dataset, cache_dir=None):
+    """Wall time of one ``granfric fit DATASET --json`` process and its report.
+
+    ``cache_dir`` None: the compilation cache off; else the cache at that directory."""
     exe = Path(sys.executable).with_name("granfric")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+    if cache_dir is None:
+        env["GRANFRIC_NO_CACHE"] = "1"
+    else:
+        env["GRANFRIC_CACHE_DIR"] = str(cache_dir)
     t = time.perf_counter()
     proc = subprocess.run(
-        [str(exe), "fit", str(ROOT / "data/synthetic"), "--json", "--quiet"],
+        [str(exe), "fit", str(dataset), "--json", "--quiet"],
         capture_output=True,
         text=True,
         check=True,
+        env=env,
     )
     elapsed = time.perf_counter() - t
     report = json.loads(proc.stdout)
     return elapsed, report
 
 
-def bench_gradient(repeats=20):
+def _size_mb(directory: Path) -> float:
+    return sum(f.stat().st_size for f in directory.rglob("*") if f.is_file()) / 1e6
+
+
+def load():
+    one, five, fifteen = os.getloadavg()
+    return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
+
+
+def bench_gradient(dataset, repeats=20):
     import fitting
     from fitting._model import FitProblem
 
-    ds = fitting.load_dataset(ROOT / "data/synthetic")
+    ds = fitting.load_dataset(dataset)
     problem = FitProblem(ds)
     theta = problem.init_nuisances(problem.theta0)
     problem.residuals(theta)
@@ -65,29 +91,59 @@ def bench_gradient(repeats=20):
 
 
 def main():
-    elapsed, report = bench_process()
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset", default=str(ROOT / "data/synthetic"))
+    parser.add_argument("--quick", action="store_true", help="cold and warm runs only")
+    args = parser.parse_args()
+    print(f"start: {load()}")
+    runs = {}
+    if not args.quick:
+        runs["no cache"] = bench_process(args.dataset)
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "cache"
+        runs["cold cache"] = bench_process(args.dataset, cache)
+        runs["warm cache"] = bench_process(args.dataset, cache)
+        size = _size_mb(cache)
+        n_files = len(list(cache.glob("*-cache")))
+    cold, warm = runs["cold cache"][0], runs["warm cache"][0]
+    requirement = {
+        "no cache": ("", None),
+        "cold cache": ("<= 25 s", cold <= 25),
+        "warm cache": (f"<= 8 s and <= 0.35x cold ({0.35 * cold:.1f} s)",
+                       warm <= 8 and warm <= 0.35 * cold),
+    }
+    print(f"whole process: granfric fit {args.dataset} --json  ({load()})")
+    for name, (elapsed, _) in runs.items():
+        req, ok = requirement[name]
+        verdict = "" if ok is None else ("PASS" if ok else "FAIL")
+        print(f"  {name:<10} {elapsed:6.1f} s  {req} {verdict}")
+    print(f"  warm / cold {warm / cold:.2f}; cache {size:.1f} MB in {n_files} entries")
+    report = runs["warm cache"][1]
+    assert report["params"] == runs["cold cache"][1]["params"], "cached run fitted differently"
     paper = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22)
-    print(
-        f"whole process: granfric fit data/synthetic --json: {elapsed:.1f} s "
-        f"(requirement < 60 s) {'PASS' if elapsed < 60 else 'FAIL'}"
-    )
     for name, value in report["params"].items():
-        err = report["stderr"][name]
+        if name not in paper:
+            continue
+        err = report["stderr"].get(name)
+        err_text = "(not identifiable)" if err is None else f"± {err:.2g}"
         print(
-            f"  {name:<6} {value:.6g} ± {err:.2g}  (true {paper[name]}, "
+            f"  {name:<6} {value:.6g} {err_text}  (true {paper[name]}, "
             f"{100 * (value / paper[name] - 1):+.2f} %)"
         )
     print(
         f"  converged {report['converged']}, {report['iterations']} iterations, "
         f"{report['n_points']} points"
     )
-    t_loss, t_grad, n_theta = bench_gradient()
+    if args.quick:
+        return
+    t_loss, t_grad, n_theta = bench_gradient(args.dataset)
     ratio = t_grad / t_loss
     print(
         f"loss alone: {1e3 * t_loss:.1f} ms; loss and gradient ({n_theta} columns, forward "
         f"mode): {1e3 * t_grad:.1f} ms; ratio {ratio:.2f} (requirement <= 5) "
         f"{'PASS' if ratio <= 5 else 'FAIL'}"
     )
+    print(f"end: {load()}")
 
 
 if __name__ == "__main__":

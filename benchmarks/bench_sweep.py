@@ -1,18 +1,22 @@
 """Sweep benchmarks against the issue's requirements (see benchmarks/README.md).
 
-(a) a 200,000-point ``granfric sweep`` as a whole process vs a scipy loop over the same
-    points (scipy per-point cost measured on 100 random points of the batch, extrapolated);
+(a) a 200,000-point ``granfric sweep`` as a whole process, with an empty compilation cache
+    (cold) and again with the cache it filled (warm), each vs a scipy loop over the same
+    points (scipy per-point cost measured in the same run on 100 random points of the
+    batch, extrapolated); requirements >= 50x cold and >= 100x warm;
 (b) steady-state throughput of ``gf.sweep`` after compilation, sharded and unsharded;
 (c) a 10^6-point sweep in a subprocess: wall time and peak RSS;
 (d) ``critical_velocity`` for one (k, M) after compilation.
 
-Run from the repository root: ``python benchmarks/bench_sweep.py`` (~4 min on 2 cores).
+Run from the repository root: ``python benchmarks/bench_sweep.py`` (~4 min on 2 cores);
+``--quick``: (a) and (b) on small batches only, to check the script itself.
 XLA_FLAGS=--xla_force_host_platform_device_count=2 is set for everything (one XLA device
 per core; without it XLA:CPU has one device and a sweep runs on one core).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -46,9 +50,7 @@ def load():
     return f"load average {one:.2f} {five:.2f} {fifteen:.2f}"
 
 
-def bench_cli(tmp: Path):
-    n_V = 100_000
-    out = tmp / "sweep.csv"
+def _cli_run(out: Path, n_V: int, cache: Path):
     cmd = [
         sys.executable,
         "-m",
@@ -66,21 +68,30 @@ def bench_cli(tmp: Path):
         str(n_V),
         "--out",
         str(out),
+        "--force",
         "--no-progress",
     ]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+    env["GRANFRIC_CACHE_DIR"] = str(cache)
     t = time.perf_counter()
-    run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    run = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
     wall = time.perf_counter() - t
     if run.returncode:
         raise RuntimeError(run.stderr)
     print(run.stdout.strip())
+    return wall
+
+
+def bench_cli(tmp: Path, n_V: int = 100_000, n_scipy: int = 100):
+    out = tmp / "sweep.csv"
     n = len(K) * n_V
+    walls = {name: _cli_run(out, n_V, tmp / "cache") for name in ("cold", "warm")}
 
     from reference import reference_cycle
 
     rng = np.random.default_rng(0)
     V = np.geomspace(V_MIN, V_MAX, n_V)
-    pick = rng.choice(n, size=100, replace=False)
+    pick = rng.choice(n, size=n_scipy, replace=False)
     times = []
     for i in pick:
         k, v = K[i // n_V], V[i % n_V]
@@ -89,23 +100,33 @@ def bench_cli(tmp: Path):
         times.append(time.perf_counter() - t)
     per_point = float(np.mean(times))
     scipy_total = per_point * n
-    report("(a) granfric sweep, 200k points, whole process", f"{wall:.1f} s ({n / wall:,.0f}/s)")
     report(
-        "(a) scipy reference per point (100 random points)",
+        f"(a) scipy reference per point ({n_scipy} random points)",
         f"{per_point * 1e3:.2f} ms mean, "
-        f"{np.median(times) * 1e3:.2f} ms median -> {scipy_total:.0f} s for 200k",
+        f"{np.median(times) * 1e3:.2f} ms median -> {scipy_total:.0f} s for {n:,}",
     )
-    ratio = scipy_total / wall
-    report("(a) speed-up, whole CLI process vs scipy loop", f"{ratio:.0f}x", ">= 50x", ratio >= 50)
+    for name, goal in (("cold", 50), ("warm", 100)):
+        wall = walls[name]
+        report(
+            f"(a) granfric sweep, {n:,} points, whole process, {name} cache",
+            f"{wall:.1f} s ({n / wall:,.0f}/s)",
+        )
+        ratio = scipy_total / wall
+        report(
+            f"(a) speed-up, whole CLI process ({name} cache) vs scipy loop",
+            f"{ratio:.0f}x",
+            f">= {goal}x",
+            ratio >= goal,
+        )
 
 
-def bench_throughput():
+def bench_throughput(n_V: int = 2**15):
     import jax
 
     import granfric as gf
 
     n_dev = len(jax.devices())
-    V = np.geomspace(V_MIN, V_MAX, 2**15)
+    V = np.geomspace(V_MIN, V_MAX, n_V)
     app = gf.Apparatus(k=np.array(K)[:, None], M=M, V=V[None, :])
     params = gf.FrictionParams.paper()
     n = 2 * V.size
@@ -119,8 +140,8 @@ def bench_throughput():
         report(
             f"(b) gf.sweep throughput, shard={shard} ({n_dev if shard else 1} device(s))",
             f"{rate:,.0f} cycles/s ({n} points, regimes {counts.tolist()}, {dt:.1f} s)",
-            ">= 50,000/s (goal)",
-            rate >= 50_000,
+            ">= 100,000/s (goal)",
+            rate >= 100_000,
         )
 
 
@@ -188,17 +209,24 @@ def bench_vc():
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="small (a) and (b) only")
+    quick = parser.parse_args().quick
     import jax
 
     print(f"start: {load()}; XLA_FLAGS={os.environ['XLA_FLAGS']}; devices {jax.devices()}")
     with tempfile.TemporaryDirectory() as tmp:
-        bench_cli(Path(tmp))
+        if quick:
+            bench_cli(Path(tmp), n_V=2000, n_scipy=20)
+        else:
+            bench_cli(Path(tmp))
     print(load())
-    bench_throughput()
+    bench_throughput(2**11 if quick else 2**15)
     print(load())
-    bench_million()
-    print(load())
-    bench_vc()
+    if not quick:
+        bench_million()
+        print(load())
+        bench_vc()
     print(f"end: {load()}")
     width = max(len(r[0]) for r in rows)
     print("\n" + "measurement".ljust(width) + " | value | requirement | result")
