@@ -472,8 +472,8 @@ class FitProblem:
             jnp.asarray(theta), jnp.asarray(scale), self._nuis_start, self._nuis_unit
         )
         r, J = np.asarray(r), np.asarray(J)
-        # The solvers' derivative checks give NaN rather than raising (granfric._checks),
-        # e.g. for an event time at a grazing event, which has no derivative.
+        # The solvers' derivative checks are off (granfric._checks): a non-finite derivative
+        # arrives here as NaN or inf, and is refused with the parameters it occurred at.
         if not np.all(np.isfinite(J)):
             p = self._params_numpy(theta)
             values = ", ".join(f"{n}={float(getattr(p, n)):.6g}" for n in PARAM_NAMES)

@@ -1,25 +1,25 @@
 """Runtime checks of the libraries below granfric, where granfric reports failures itself.
 
-diffrax, optimistix and lineax guard their results with ``equinox.error_if``; by default
+diffrax, optimistix and lineax guard some results with ``equinox.error_if``; by default
 (``EQX_ON_ERROR=raise``) each guard is a host callback in the compiled program, which
-raises from inside it. granfric's solvers run with ``throw=False`` and report every
-failure in their ``status``/``result`` codes (a NaN observable with a nonzero status), so
-these guards add nothing there, and a callback keeps an executable out of JAX's
-persistent compilation cache (``_cache.py``). Inside :func:`status_reported_checks` the
-guards traced instead put NaN into the value they guard (``on_error="nan"``): the
-failure still shows, as a NaN the status codes and the callers' finiteness checks catch.
-
-The guards this concerns, found by listing the callbacks of the compiled cycle, sweep and
-fit functions:
+raises from inside it. A callback keeps an executable out of JAX's persistent compilation
+cache (``_cache.py``), and under ``jax.vmap`` one failing point raises for the whole batch.
+granfric's solvers run with ``throw=False`` and report failures in their ``status`` codes
+or as NaN; inside :func:`status_reported_checks` the guards are traced switched off
+(``on_error="off"``). The guards this concerns, found by listing the host callbacks of the
+compiled cycle, trajectory, sweep and fit functions (tests/test_cache.py checks there are
+none), and why nothing is lost:
 
 - diffrax's checks that ``SaveAt(ts=...)`` is sorted and inside [t0, t1], in
-  :func:`simulate_exact` and :func:`simulate_smooth`: both sort their save times and
-  integrate from 0 to the last; the exact solver clips them at 0, and the smooth one
-  refuses negative times with a ValueError when they are concrete (a negative time inside
-  a traced computation gives NaN);
-- lineax's check in optimistix's implicit differentiation of an event time: the event
-  function's time derivative is zero (a grazing event, where the event time has no
-  derivative) or not finite. The derivative is then NaN.
+  :func:`simulate_exact` and :func:`simulate_smooth`. Both sort their save times and
+  integrate from 0 to the last one; the exact solver clips them at 0; the smooth one
+  refuses negative times (ValueError) when they are concrete and returns NaN at a
+  negative traced time.
+- lineax's check in optimistix's implicit differentiation of an event time (forward mode,
+  as fits use it): it fires only when the tangent of the event time is not finite, and
+  then that point's derivative is already NaN or inf, for that point alone (with the check
+  on, the whole batch raised). Callers check finiteness (``FitProblem.value_and_jacobian``
+  raises on a non-finite Jacobian).
 """
 
 from __future__ import annotations
@@ -31,18 +31,18 @@ import equinox._errors as _eqx_errors
 
 @contextlib.contextmanager
 def status_reported_checks():
-    """Trace equinox runtime checks as NaN-producing instead of as raising host callbacks.
+    """Trace equinox runtime checks switched off (``on_error="off"``) inside the block.
 
-    Affects only what is traced inside the block (a check's mode is fixed when it is
-    traced), and nothing when the user chose a mode other than the default "raise" through
-    ``EQX_ON_ERROR`` (e.g. "breakpoint" for debugging). Not thread-safe: equinox keeps the
-    mode in a module global.
+    Affects only what is traced inside the block, where the default mode is read (a check's
+    mode is fixed when it is traced), and nothing when the user chose a mode other than the
+    default "raise" through ``EQX_ON_ERROR`` (e.g. "breakpoint" for debugging). Not
+    thread-safe: equinox keeps the default mode in a module global.
     """
     previous = getattr(_eqx_errors, "EQX_ON_ERROR", None)
     if previous != "raise":
         yield
         return
-    _eqx_errors.EQX_ON_ERROR = "nan"
+    _eqx_errors.EQX_ON_ERROR = "off"
     try:
         yield
     finally:

@@ -165,7 +165,8 @@ def _simulate(params, apparatus, ts, opts):
     sol = _solve(d, sc, tt_sorted[-1], opts, diffrax.SaveAt(ts=tt_sorted))
     ys = jnp.zeros_like(sol.ys).at[order].set(sol.ys)
     _, friction = jax.vmap(lambda t, y: _field_parts(t, y, d, sc))(tt, ys)
-    bad = ~valid | (sol.result != diffrax.RESULTS.successful)
+    # tt < 0: a negative traced time (concrete ones are refused by simulate_smooth).
+    bad = ~valid | (sol.result != diffrax.RESULTS.successful) | (tt < 0)
     s, v = ys[:, 0], ys[:, 1]
     x_unit = length_scale(apparatus)
     return Trajectory(
