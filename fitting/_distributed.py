@@ -68,8 +68,12 @@ def initialize_from_argv(command: str, argv: list[str]) -> None:
         return
     import jax
 
-    jax.distributed.initialize(
-        coordinator_address=args.coordinator,
-        num_processes=args.num_processes,
-        process_id=args.process_id,
-    )
+    try:
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
+    except Exception as exc:  # e.g. JAX already started, coordinator unreachable
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        fail(f"cannot start jax.distributed with --coordinator {args.coordinator}: {reason}")

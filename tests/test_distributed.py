@@ -63,6 +63,9 @@ def test_two_processes_give_the_one_process_table(tmp_path):
         (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "HOST:PORT"),
         (["--coordinator", "h:1", "--num-processes", "0", "--process-id", "0"], ">= 1"),
         (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"], "0..1"),
+        # In this process JAX has started already (granfric is imported).
+        (["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "1"],
+         "cannot start jax.distributed"),
     ],
 )
 def test_bad_distributed_flags_exit_2_with_one_line(tmp_path, capsys, flags, fragment):
