@@ -109,8 +109,10 @@ def main():
     requirement = {
         "no cache": ("", None),
         "cold cache": ("<= 25 s", cold <= 25),
-        "warm cache": (f"<= 8 s and <= 0.35x cold ({0.35 * cold:.1f} s)",
-                       warm <= 8 and warm <= 0.35 * cold),
+        "warm cache": (
+            f"<= 8 s and <= 0.35x cold ({0.35 * cold:.1f} s)",
+            warm <= 8 and warm <= 0.35 * cold,
+        ),
     }
     print(f"whole process: granfric fit {args.dataset} --json  ({load()})")
     for name, (elapsed, _) in runs.items():

@@ -47,7 +47,8 @@ def test_cache_directory_choice(tmp_path):
 import os, warnings, jax, granfric, platformdirs
 from pathlib import Path
 os.environ.pop("GRANFRIC_CACHE_DIR", None)
-print(granfric.enable_compilation_cache() == Path(platformdirs.user_cache_dir("granfric"), "jax").resolve())
+user = Path(platformdirs.user_cache_dir("granfric"), "jax").resolve()
+print(granfric.enable_compilation_cache() == user)
 os.environ["GRANFRIC_CACHE_DIR"] = r"{env_dir}"
 print(granfric.enable_compilation_cache() == Path(r"{env_dir}").resolve())
 print(jax.config.jax_compilation_cache_dir == str(Path(r"{env_dir}").resolve()))
@@ -118,7 +119,9 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
     """A host callback keeps an executable out of JAX's persistent cache."""
     params = gf.FrictionParams.paper()
     apps = gf.Apparatus(
-        k=jnp.array([134.7, 1077.0]), M=jnp.full(2, 0.0109), V=jnp.array([40e-6, 1e-4]),
+        k=jnp.array([134.7, 1077.0]),
+        M=jnp.full(2, 0.0109),
+        V=jnp.array([40e-6, 1e-4]),
         g=jnp.full(2, 9.81),
     )
     ts = jnp.linspace(0.0, 30.0, 16)

@@ -1,4 +1,4 @@
-"""`granfric sweep` over two processes (jax.distributed on 127.0.0.1) gives the one-process table."""
+"""`granfric sweep` over two processes (jax.distributed, 127.0.0.1) gives the one-process table."""
 
 import os
 import socket
@@ -43,9 +43,7 @@ def test_two_processes_give_the_one_process_table(tmp_path):
     one, two = tmp_path / "one.csv", tmp_path / "two.csv"
     coordinator = f"127.0.0.1:{_free_port()}"
     flags = ["--coordinator", coordinator, "--num-processes", "2"]
-    procs = [
-        _run([*SWEEP, "--out", str(two), *flags, "--process-id", str(i)], 1) for i in (0, 1)
-    ]
+    procs = [_run([*SWEEP, "--out", str(two), *flags, "--process-id", str(i)], 1) for i in (0, 1)]
     single = _run([*SWEEP, "--out", str(one)], 1)
     outs = [_wait(p) for p in procs]
     _wait(single)
@@ -64,8 +62,10 @@ def test_two_processes_give_the_one_process_table(tmp_path):
         (["--coordinator", "h:1", "--num-processes", "0", "--process-id", "0"], ">= 1"),
         (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"], "0..1"),
         # In this process JAX has started already (granfric is imported).
-        (["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "1"],
-         "cannot start jax.distributed"),
+        (
+            ["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "1"],
+            "cannot start jax.distributed",
+        ),
     ],
 )
 def test_bad_distributed_flags_exit_2_with_one_line(tmp_path, capsys, flags, fragment):
