@@ -104,7 +104,7 @@ def main():
         runs["cold cache"] = bench_process(args.dataset, cache)
         runs["warm cache"] = bench_process(args.dataset, cache)
         size = _size_mb(cache)
-        n_files = len(list(cache.glob("*-cache")))
+        n_files = len(list(cache.glob("*-granfric")))
     cold, warm = runs["cold cache"][0], runs["warm cache"][0]
     requirement = {
         "no cache": ("", None),

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+import uuid
 import warnings
 from pathlib import Path
 
@@ -12,9 +14,100 @@ import jax
 CACHE_DIR_ENV = "GRANFRIC_CACHE_DIR"
 #: Environment variable that, set to 1/true/yes, turns the cache off.
 NO_CACHE_ENV = "GRANFRIC_NO_CACHE"
-#: Size the cache may grow to before the least recently used entries are evicted (bytes);
-#: used where the ``filelock`` package is installed (JAX needs it to evict and to lock).
-MAX_CACHE_BYTES = 2 * 1024**3
+#: Total size of the entries beyond which the least recently used ones are removed (bytes).
+MAX_CACHE_BYTES = 1024**3
+
+_MAGIC = b"granfric-xla-cache-1\n"
+_SUFFIX = "-granfric"
+
+
+def _digest(key: str, payload: bytes) -> bytes:
+    return hashlib.sha256(key.encode() + b"\0" + payload).digest()
+
+
+class _CheckedFileCache:
+    """JAX's persistent-cache interface (``get``/``put``): one file per entry, named by its key,
+    holding a SHA-256 of the key and the content, written to a temporary file and renamed.
+
+    JAX's own file cache writes entries in place, so a reader can see a half-written file,
+    and it cannot tell a damaged or misplaced entry from a good one: a well-formed
+    executable under the wrong key was seen to crash the process. Here any entry that does
+    not match its key and checksum is deleted and reported missing, so JAX compiles again
+    and stores a good one; and concurrent writers each rename a complete file into place.
+    """
+
+    def __init__(self, path: Path):
+        self.path = self._path = Path(path)
+
+    def _file(self, key: str) -> Path:
+        return self.path / f"{key}{_SUFFIX}"
+
+    def get(self, key: str) -> bytes | None:
+        file = self._file(key)
+        try:
+            data = file.read_bytes()
+        except OSError:
+            return None
+        head = len(_MAGIC) + 32
+        payload = data[head:]
+        if data[: len(_MAGIC)] != _MAGIC or data[len(_MAGIC) : head] != _digest(key, payload):
+            file.unlink(missing_ok=True)
+            return None
+        try:
+            os.utime(file)  # recently used: kept longest when the cache is pruned
+        except OSError:
+            pass
+        return payload
+
+    def put(self, key: str, value: bytes) -> None:
+        file = self._file(key)
+        if file.exists():
+            return
+        tmp = self.path / f".{key}.{os.getpid()}.{uuid.uuid4().hex}.tmp"
+        try:
+            tmp.write_bytes(_MAGIC + _digest(key, value) + value)
+            os.replace(tmp, file)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._prune()
+
+    def _prune(self) -> None:
+        entries = []
+        for entry in self.path.glob(f"*{_SUFFIX}"):
+            try:
+                st = entry.stat()
+            except OSError:
+                continue
+            entries.append((st.st_mtime, st.st_size, entry))
+        total = sum(size for _, size, _ in entries)
+        for _, size, entry in sorted(entries, key=lambda e: e[0]):
+            if total <= MAX_CACHE_BYTES:
+                break
+            entry.unlink(missing_ok=True)
+            total -= size
+
+
+def _install(directory: Path) -> None:
+    """Point JAX's persistent compilation cache at ``directory``, through the checked cache.
+
+    JAX has no public hook for a cache implementation; where its private one is not what
+    this expects, JAX's own file cache at the same directory is used.
+    """
+    from jax.experimental.compilation_cache import compilation_cache as public
+
+    previous = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_enable_compilation_cache", True)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_compilation_cache_dir", str(directory))
+    try:
+        from jax._src import compilation_cache as private
+
+        with private._cache_initialized_mutex:
+            private._cache = _CheckedFileCache(directory)
+            private._cache_initialized = True
+    except (ImportError, AttributeError):
+        if previous is not None and Path(previous) != directory:
+            public.reset_cache()  # JAX opens its cache once; let it reopen at the new place
 
 
 def default_cache_dir() -> Path:
@@ -36,11 +129,13 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
     still happens. Importing granfric does not do this on its own; the ``granfric`` command
     line does it at start-up.
 
-    Entries are keyed by the computation, JAX/XLA version, flags and devices, so a stale
-    entry is never used. A corrupt entry (a truncated or damaged file) fails JAX's read,
-    which warns and compiles again; processes running at once share the directory (each
-    entry is written once, by whichever process finishes compiling first). An executable
-    that calls back to the host (e.g. an ``equinox`` runtime error check) is never stored.
+    Entries are keyed by the computation, JAX/XLA version, flags and devices, so an entry
+    from other versions or settings is never used. Each entry carries a checksum of its key
+    and content: a damaged, truncated or misplaced entry is deleted and compiled again.
+    Processes running at once share the directory (each writes complete entries by
+    renaming). Beyond ``MAX_CACHE_BYTES`` (1 GiB) the least recently used entries are
+    removed. An executable that calls back to the host (e.g. an ``equinox`` runtime check
+    left on) is never stored.
 
     Args:
         path: cache directory; default ``$GRANFRIC_CACHE_DIR``, else the platform's user
@@ -69,18 +164,5 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
         )
         return None
     directory = directory.resolve()
-    from jax.experimental.compilation_cache import compilation_cache as _jax_cache
-
-    previous = jax.config.jax_compilation_cache_dir
-    if previous is not None and Path(previous) != directory:
-        _jax_cache.reset_cache()  # JAX opens its cache once; let it reopen at the new place
-    try:
-        import filelock  # noqa: F401  (JAX locks and evicts entries only with filelock)
-
-        jax.config.update("jax_compilation_cache_max_size", MAX_CACHE_BYTES)
-    except ImportError:
-        pass
-    jax.config.update("jax_enable_compilation_cache", True)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_compilation_cache_dir", str(directory))
+    _install(directory)
     return directory

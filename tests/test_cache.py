@@ -89,26 +89,30 @@ def _simulate_processes(n, cache, **env):
     return [json.loads(out) for out, _ in outs], [err for _, err in outs]
 
 
-def test_concurrent_processes_and_corrupt_entries_are_harmless(tmp_path):
+def test_concurrent_processes_and_damaged_or_misplaced_entries_are_harmless(tmp_path):
     cache = tmp_path / "cache"
     (reference,), _ = _simulate_processes(1, tmp_path / "unused", GRANFRIC_NO_CACHE="1")
     assert not (tmp_path / "unused").exists()
     # Two processes compiling into the same empty cache at once.
     results, _ = _simulate_processes(2, cache)
     assert results == [reference, reference]
-    entries = sorted(cache.glob("*-cache"))
-    assert any(e.name.startswith("jit__cycle_si") for e in entries)
-    # Damage every entry: truncate half of them, overwrite the middle of the others.
-    for i, entry in enumerate(entries):
-        data = entry.read_bytes()
-        if i % 2:
-            entry.write_bytes(data[: len(data) // 2])
-        else:
-            mid = len(data) // 2
-            entry.write_bytes(data[:mid] + bytes(64) + data[mid + 64 :])
+    entries = sorted(cache.glob("*-granfric"), key=lambda e: e.stat().st_size, reverse=True)
+    assert entries[0].name.startswith("jit__cycle_si") and not list(cache.glob("*.tmp"))
+    good = {e.name: e.read_bytes() for e in entries}
+    # The largest entry holds another well-formed entry (this crashes JAX's own file cache);
+    # of the rest, truncate half and overwrite the middle of the others.
+    entries[0].write_bytes(good[entries[1].name])
+    for i, entry in enumerate(entries[1:]):
+        data = good[entry.name]
+        mid = len(data) // 2
+        entry.write_bytes(data[:mid] if i % 2 else data[:mid] + bytes(64) + data[mid + 64 :])
     (result,), (err,) = _simulate_processes(1, cache)
     assert result == reference
-    assert "Error reading persistent compilation cache entry" in err
+    assert "Traceback" not in err
+    # Every damaged entry was dropped and compiled again: the cache is whole once more.
+    assert {e.name for e in cache.glob("*-granfric")} == set(good)
+    (result,), _ = _simulate_processes(1, cache)
+    assert result == reference
 
 
 def _lowered_text(fn, *args):
