@@ -38,6 +38,7 @@ class _CheckedFileCache:
 
     def __init__(self, path: Path):
         self.path = self._path = Path(path)
+        self._puts = 0
 
     def _file(self, key: str) -> Path:
         return self.path / f"{key}{_SUFFIX}"
@@ -69,7 +70,9 @@ class _CheckedFileCache:
             os.replace(tmp, file)
         finally:
             tmp.unlink(missing_ok=True)
-        self._prune()
+        self._puts += 1
+        if self._puts % 32 == 1:  # the directory listing costs more than most entries
+            self._prune()
 
     def _prune(self) -> None:
         entries = []

@@ -148,3 +148,20 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
     batch = jax.tree.map(lambda x: jnp.full(2 * n, x), (params, gf.Apparatus.paper_fig2()))
     text = _sweep._sharded_cycle(1e-7, 1e-9, n).lower(*batch).as_text()
     assert "callback" not in text
+
+
+def test_checked_file_cache_drops_bad_entries_and_prunes(tmp_path, monkeypatch):
+    from granfric import _cache
+
+    cache = _cache._CheckedFileCache(tmp_path)
+    cache.put("a", b"x" * 100)
+    cache.put("b", b"y" * 100)
+    assert cache.get("a") == b"x" * 100 and cache.get("missing") is None
+    (tmp_path / "a-granfric").write_bytes((tmp_path / "b-granfric").read_bytes())  # misplaced
+    assert cache.get("a") is None and not (tmp_path / "a-granfric").exists()
+    assert cache.get("b") == b"y" * 100
+    monkeypatch.setattr(_cache, "MAX_CACHE_BYTES", 1000)
+    for i in range(33):  # the 33rd write prunes
+        cache.put(f"k{i}", b"z" * 100)
+    entries = list(tmp_path.glob("*-granfric"))
+    assert sum(e.stat().st_size for e in entries) <= 1000 and (tmp_path / "k32-granfric").exists()
