@@ -161,7 +161,10 @@ def test_checked_file_cache_drops_bad_entries_and_prunes(tmp_path, monkeypatch):
     assert cache.get("a") is None and not (tmp_path / "a-granfric").exists()
     assert cache.get("b") == b"y" * 100
     monkeypatch.setattr(_cache, "MAX_CACHE_BYTES", 1000)
+    pruned = _cache._CheckedFileCache(tmp_path / "pruned")
+    (tmp_path / "pruned").mkdir()
     for i in range(33):  # the 33rd write prunes
-        cache.put(f"k{i}", b"z" * 100)
-    entries = list(tmp_path.glob("*-granfric"))
-    assert sum(e.stat().st_size for e in entries) <= 1000 and (tmp_path / "k32-granfric").exists()
+        pruned.put(f"k{i}", b"z" * 100)
+    entries = list((tmp_path / "pruned").glob("*-granfric"))
+    assert sum(e.stat().st_size for e in entries) <= 1000
+    assert (tmp_path / "pruned" / "k32-granfric").exists()
