@@ -311,7 +311,17 @@ class FitProblem:
         r, J = self._value_and_jac(
             jnp.asarray(theta), jnp.asarray(scale), self._nuis_start, self._nuis_unit
         )
-        return np.asarray(r), np.asarray(J)
+        r, J = np.asarray(r), np.asarray(J)
+        # The solvers' derivative checks are off (granfric._checks): a non-finite derivative
+        # arrives here as NaN or inf, and is refused with the parameters it occurred at.
+        if not np.all(np.isfinite(J)):
+            p = self.params_of(theta)
+            values = ", ".join(f"{n}={float(getattr(p, n)):.6g}" for n in PARAM_NAMES)
+            raise FloatingPointError(
+                f"the Jacobian of the residuals is not finite at {values} "
+                f"({int(np.sum(~np.all(np.isfinite(J), axis=1)))} residuals affected)"
+            )
+        return r, J
 
     def _curve_residuals(self, out, i):
         f, j = self._where[i]

@@ -48,6 +48,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._checks import status_reported_checks
 from ._dimensionless import (
     Dimensionless,
     force_scale,
@@ -164,7 +165,8 @@ def _simulate(params, apparatus, ts, opts):
     sol = _solve(d, sc, tt_sorted[-1], opts, diffrax.SaveAt(ts=tt_sorted))
     ys = jnp.zeros_like(sol.ys).at[order].set(sol.ys)
     _, friction = jax.vmap(lambda t, y: _field_parts(t, y, d, sc))(tt, ys)
-    bad = ~valid | (sol.result != diffrax.RESULTS.successful)
+    # tt < 0: a negative traced time (concrete ones are refused by simulate_smooth).
+    bad = ~valid | (sol.result != diffrax.RESULTS.successful) | (tt < 0)
     s, v = ys[:, 0], ys[:, 1]
     x_unit = length_scale(apparatus)
     return Trajectory(
@@ -210,7 +212,10 @@ def simulate_smooth(
     """
     opts = SmoothOptions(smoothing, relaxation, solver, rtol, atol, max_steps, adjoint)
     ts = jnp.atleast_1d(jnp.asarray(ts, dtype=float))
-    return _simulate(params, apparatus, ts, opts)
+    if not isinstance(ts, jax.core.Tracer) and bool(jnp.any(ts < 0)):
+        raise ValueError(f"ts must be times >= 0 s (from the start, relaxed at rest); got {ts}")
+    with status_reported_checks():  # a failed solve is reported as NaN
+        return _simulate(params, apparatus, ts, opts)
 
 
 # --- cycle observables of a smoothed run ------------------------------------------------

@@ -75,14 +75,25 @@ def use_all_cpu_cores() -> None:
                 f"{flags} --xla_force_host_platform_device_count={cores}".strip()
             )
 
+#: Commands that compile nothing, so they need neither JAX nor the compilation cache.
+_NO_COMPILATION = frozenset({"events"})
+
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in ("sweep", "phase-diagram"):
-        use_all_cpu_cores()
     try:
+        if argv and argv[0] in ("sweep", "phase-diagram"):
+            use_all_cpu_cores()
+        if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
+            from ._distributed import initialize_from_argv
+
+            initialize_from_argv(argv[0], argv[1:])
         parser = build_parser()
         args = parser.parse_args(argv)
+        if args.command not in _NO_COMPILATION:
+            import granfric
+
+            granfric.enable_compilation_cache()  # GRANFRIC_CACHE_DIR; GRANFRIC_NO_CACHE=1: off
         return int(args.run(args) or 0)
     except UsageError as exc:
         print(str(exc).splitlines()[0], file=sys.stderr)

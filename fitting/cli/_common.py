@@ -124,7 +124,7 @@ def check_speeds(args) -> None:
         fail(args.command, f"--chunk-size = {args.chunk_size} must be >= 1")
 
 
-def check_out(args, allowed) -> Path:
+def check_out(args, allowed, *, check_exists: bool = True) -> Path:
     out = Path(args.out)
     if out.suffix.lower() not in allowed:
         fail(
@@ -132,6 +132,6 @@ def check_out(args, allowed) -> Path:
             f"--out {args.out!r}: unknown extension {out.suffix or '(none)'!r}; "
             f"expected one of {', '.join(allowed)}",
         )
-    if out.exists() and not args.force:
+    if check_exists and out.exists() and not args.force:
         fail(args.command, f"{out} exists; pass --force to overwrite it")
     return out

@@ -60,6 +60,9 @@ def add_parser(sub) -> None:
     add_model_flags(p, apparatus=False)
     p.add_argument("--out", required=True, help="output file (.csv or .npz)")
     add_run_flags(p)
+    from ._distributed import add_flags
+
+    add_flags(p)
     p.set_defaults(run=run)
 
 
@@ -123,7 +126,10 @@ def run(args) -> int:
             fail(args.command, f"--k value {i + 1} = {k!r} N/m must be > 0")
     check_positive(args, M=args.M)
     check_speeds(args)
-    out = check_out(args, SWEEP_FORMATS)
+    import jax
+
+    writer = jax.process_index() == 0  # with several processes, process 0 writes the table
+    out = check_out(args, SWEEP_FORMATS, check_exists=writer)
 
     start = time.perf_counter()
     V = np.geomspace(args.V_min, args.V_max, args.n_V)
@@ -136,6 +142,8 @@ def run(args) -> int:
         chunk_size=args.chunk_size,
         progress=not args.no_progress,
     )
+    if not writer:
+        return 0
     data = _npz_bytes(table) if out.suffix.lower() == ".npz" else _csv_bytes(table)
     try:
         atomic_write_bytes(out, data, force=args.force)
