@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ._outpath import check_output_path
 from .cli import UsageError, finite_float
 
 
@@ -41,6 +42,7 @@ def add_parser(sub) -> None:
 def run_import(args) -> int:
     from ._wpd import import_wpd
 
+    check_output_path(args.into, force=args.force, prog="granfric data import-wpd", folder=True)
     try:
         path = import_wpd(
             args.export,
@@ -66,6 +68,13 @@ def run_make_synthetic(args) -> int:
     from ._io import OutputExistsError
     from ._synthetic import SEED, make_synthetic
 
+    check_output_path(
+        args.directory,
+        force=args.force,
+        prog="granfric data make-synthetic",
+        folder=True,
+        empty=True,
+    )
     try:
         path = make_synthetic(
             args.directory, seed=SEED if args.seed is None else args.seed, force=args.force

@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ._outpath import check_output_path
 from .cli import UsageError, add_model_flags
 
 FIGURE_NAMES = (
@@ -129,12 +130,12 @@ def draw_figures(
 def run(args) -> int:
     import granfric as gf
 
+    out = check_output_path(args.out, force=args.force, prog="granfric figures", folder=True)
     formats = parse_formats(args.formats)
     try:
         params = gf.FrictionParams(alpha=args.alpha, b=args.b, F0=args.F0, F1=args.F1, n=args.n)
     except ValueError as exc:
         raise UsageError(f"granfric figures: error: {exc}") from None
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"granfric figures -> {out}")
     draw_figures(params, out, formats=formats, force=args.force)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ._outpath import check_output_path
 from .cli import UsageError, print_json
 
 _PROG = "granfric fit"
@@ -89,11 +90,8 @@ def run(args) -> int:
     if args.max_steps < 1:
         raise UsageError(f"{_PROG}: error: --max-steps must be >= 1, got {args.max_steps}")
     out = Path(args.out) if args.out else None
-    if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
-        if not args.force:
-            raise UsageError(
-                f"{_PROG}: error: {out} exists and is not empty; pass --force to overwrite it"
-            )
+    if out is not None:
+        check_output_path(out, force=args.force, prog=_PROG, folder=True, empty=True)
 
     from ._dataset import DatasetError, load_dataset
 

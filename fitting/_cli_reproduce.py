@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._outpath import check_output_path
 from .cli import UsageError
 
 DEFAULT_DATA = Path("data") / "synthetic"
@@ -192,11 +193,9 @@ def run(args) -> int:
     if not (data / "dataset.toml").exists() and not data.name == "dataset.toml":
         hint = " (run from the repository root, or pass --data)" if args.data is None else ""
         raise UsageError(f"granfric reproduce: error: no dataset at {data}{hint}")
-    out = Path(args.out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not args.force:
-        raise UsageError(
-            f"granfric reproduce: error: {out} exists and is not empty; pass --force to reuse it"
-        )
+    out = check_output_path(
+        args.out, force=args.force, prog="granfric reproduce", folder=True, empty=True
+    )
     try:
         dataset = load_dataset(data)
     except DatasetError as exc:

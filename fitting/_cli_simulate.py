@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ._outpath import check_output_path
 from .cli import UsageError, add_model_flags, finite_float, model_from_args, print_json
 
 OBSERVABLE_KEYS = ("regime", "period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration")
@@ -50,6 +51,8 @@ def run(args) -> int:
     import granfric as gf
 
     params, apparatus = model_from_args(args)
+    if args.out:
+        check_output_path(args.out, force=args.force, prog="granfric simulate")
     if args.t_end is not None and args.t_end <= 0:
         raise UsageError(f"granfric simulate: error: --t-end = {args.t_end} s must be > 0")
     if args.samples < 2:

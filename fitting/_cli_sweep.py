@@ -20,6 +20,7 @@ import numpy as np
 
 from granfric._results import OBSERVABLES as _FLOAT_OBSERVABLES
 
+from ._outpath import check_output_path
 from .cli import UsageError, add_model_flags, finite_float, print_json
 
 #: The CSV/npz columns, in order: inputs, regime, the observables, status, then extras.
@@ -158,9 +159,7 @@ def _check_out(args, allowed) -> Path:
             f"--out {args.out!r}: unknown extension {out.suffix or '(none)'!r}; "
             f"expected one of {', '.join(allowed)}",
         )
-    if out.exists() and not args.force:
-        _fail(args.command, f"{out} exists; pass --force to overwrite it")
-    return out
+    return check_output_path(out, force=args.force, prog=f"granfric {args.command}")
 
 
 def _format_column(values: np.ndarray) -> np.ndarray:

@@ -66,14 +66,9 @@ SATURATION_EXPONENT = 36.0
 # Outcomes of the slip integration.
 _RUNNING, _RESTUCK, _STEADY, _UNDETERMINED, _FAILED = 0, 1, 2, 3, 4
 
-_SAFE = Dimensionless(
-    a=jnp.asarray(1e-3),
-    b=jnp.asarray(0.3),
-    alpha=jnp.asarray(1.3),
-    F0=jnp.asarray(0.44),
-    F1=jnp.asarray(0.22),
-    n=jnp.asarray(2.0),
-)
+# Stand-ins for invalid points of a traced batch (the paper's Fig 2 setup, which re-sticks).
+_SAFE_PARAMS = FrictionParams.paper()
+_SAFE_APPARATUS = Apparatus.paper_fig2()
 
 
 def _acceleration(tau, s, v, d: Dimensionless):
@@ -396,11 +391,19 @@ def _dimensionless_cycle(d: Dimensionless, opts: SolverOptions):
 
 
 def _sanitise(params: FrictionParams, apparatus: Apparatus):
-    """Replace invalid (traced) inputs by safe ones so a batch never crashes or hangs."""
+    """Replace invalid (traced) inputs by safe ones so a batch never crashes or hangs.
+
+    The SI inputs themselves are replaced, before anything is derived from them: a NaN scale
+    (e.g. √(M/k) at k < 0) masked only afterwards would still meet a zero cotangent in the
+    backward pass, and 0 · NaN = NaN would reach the event root finder's linear solve.
+    """
     valid = in_graph_valid(params, apparatus)
-    d = to_dimensionless(params, apparatus)
-    d = jax.tree.map(lambda x, safe: jnp.where(valid, x, safe), d, _SAFE)
-    return valid, d
+
+    def pick(tree, safe):
+        return jax.tree.map(lambda x, s: jnp.where(valid, x, s), tree, safe)
+
+    apparatus = pick(apparatus, _SAFE_APPARATUS)
+    return valid, to_dimensionless(pick(params, _SAFE_PARAMS), apparatus), apparatus
 
 
 def stick_slip_cycle(
@@ -454,7 +457,7 @@ def stick_slip_cycle(
 
 @eqx.filter_jit
 def _cycle_si(params, apparatus, opts):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
     t_unit, x_unit, v_unit = (
         time_scale(apparatus),
@@ -482,7 +485,7 @@ def _cycle_si(params, apparatus, opts):
 
 @eqx.filter_jit
 def _trajectory(params, apparatus, ts, opts, traj_max_steps):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
     t_unit, x_unit, v_unit = (
         time_scale(apparatus),

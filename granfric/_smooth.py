@@ -155,7 +155,7 @@ def _solve(d, sc, t_end, opts: SmoothOptions, saveat):
 
 @eqx.filter_jit
 def _simulate(params, apparatus, ts, opts):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     sc = _scales(d, opts.smoothing, opts.relaxation)
     t_unit = time_scale(apparatus)
     tt = ts / t_unit
@@ -257,7 +257,7 @@ def _first_index(mask, after):
 
 @eqx.filter_jit
 def _smooth_cycle(params, apparatus, t_end, n_cycles, opts):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     sc = _scales(d, opts.smoothing, opts.relaxation)
     t_unit = time_scale(apparatus)
     given = jnp.isfinite(t_end)

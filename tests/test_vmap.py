@@ -75,6 +75,22 @@ def test_invalid_point_in_a_batch_is_flagged_not_fatal():
     assert np.all(np.isnan(np.asarray(batch.period)[[1, 3]]))  # NaN, and flagged by status
 
 
+@jax.jit
+@jax.grad
+def _grad_of_masked_total_period(alpha, ks):
+    c = jax.vmap(lambda k: _cycle_at(k, 113.33e-6, alpha))(ks)
+    return jnp.sum(jnp.where(c.status == 0, c.period, 0.0))
+
+
+def test_reverse_mode_grad_through_a_batch_holding_an_invalid_point():
+    """The invalid point contributes nothing, not a crash or a NaN: the gradient equals the
+    valid point's own (the same compiled function on a batch of two valid copies, halved)."""
+    g_mixed = float(_grad_of_masked_total_period(146.99, jnp.array([134.7, -5.0])))
+    g_valid = float(_grad_of_masked_total_period(146.99, jnp.array([134.7, 134.7]))) / 2
+    assert np.isfinite(g_mixed) and g_valid != 0
+    np.testing.assert_allclose(g_mixed, g_valid, rtol=1e-12)
+
+
 def test_invalid_friction_point_flagged_in_batch():
     alphas = jnp.array([146.99, -1.0])
     batch = jax.vmap(lambda a: _cycle_at(134.7, 113.33e-6, a))(alphas)
