@@ -46,6 +46,27 @@ OBSERVABLES = (
 )
 
 
+# Tolerances: about 10x the worst error measured over CASES (exact solver at its defaults,
+# rtol 1e-10; worst measured: period 1.7e-10, amplitude 1.8e-10, dx_max 6e-12, dx_min 4.8e-10,
+# v_max 2.7e-10, slip 7e-11, stick 3.2e-10).
+EXACT_RTOL = {
+    "period": 2e-9,
+    "amplitude": 2e-9,
+    "dx_max": 6e-11,
+    "dx_min": 5e-9,
+    "v_max": 3e-9,
+    "slip_duration": 7e-10,
+    "stick_duration": 3e-9,
+}
+# The smoothed ODE at its default scale ε = 1e-4 (worst measured: period 4.3e-5, amplitude
+# 1.4e-8, v_max 1.6e-8, slip duration 6.5e-4 at fig5b, where the slip ends in a long
+# near-grazing approach that the switching layer blurs).
+SMOOTH_RTOL = {"period": 4e-4, "amplitude": 1.5e-7, "v_max": 1.5e-7, "slip_duration": 6e-3}
+# simulate_exact against the reference trajectory, on the scale of each variable (worst
+# measured: x, dx 4.1e-9, v 1.0e-8, F 1.5e-8).
+TRAJECTORY_ATOL = {"x": 4e-8, "dx": 4e-8, "v": 1e-7, "F": 1.5e-7}
+
+
 def _model(name):
     p, app = CASES[name]
     return gf.FrictionParams(**p), gf.Apparatus(**app)
@@ -72,7 +93,7 @@ def test_exact_cycle_matches_reference(name, references):
     assert int(c.status) == 0, c.status_name
     assert c.regime == _expected_regime(ref)
     assert_close_pairs(
-        {key: (getattr(c, key), ref[key]) for key in OBSERVABLES}, rtol=1e-6, context=name
+        {key: (getattr(c, key), ref[key]) for key in OBSERVABLES}, rtol=EXACT_RTOL, context=name
     )
 
 
@@ -94,14 +115,14 @@ def test_exact_cycle_steady_sliding():
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_smooth_cycle_matches_reference(name, references):
-    """The smoothed ODE at its default smoothing scale: period and amplitude within 0.2 %,
-    peak velocity and slip duration within 1 %."""
+    """The smoothed ODE at its default smoothing scale, within SMOOTH_RTOL."""
     ref = references[name]
     c = gf.smooth_cycle(*_model(name))
     assert int(c.status) == 0, f"{name}: status {c.status_name}"
     assert c.regime == _expected_regime(ref)
-    tol = {"period": 2e-3, "amplitude": 2e-3, "v_max": 1e-2, "slip_duration": 1e-2}
-    assert_close_pairs({key: (getattr(c, key), ref[key]) for key in tol}, rtol=tol, context=name)
+    assert_close_pairs(
+        {key: (getattr(c, key), ref[key]) for key in SMOOTH_RTOL}, rtol=SMOOTH_RTOL, context=name
+    )
 
 
 def _sample_times(ref, V, n_uniform=100, n_per_slip=100):
@@ -127,7 +148,7 @@ def test_exact_trajectory_matches_reference(name, references):
     assert_close_pairs(
         {key: (getattr(got, key), want[key]) for key in scale},
         rtol=0.0,
-        atol={key: 1e-6 * val for key, val in scale.items()},
+        atol={key: TRAJECTORY_ATOL[key] * val for key, val in scale.items()},
         context=name,
     )
     # the samples really cover sliding and sticking
@@ -220,3 +241,16 @@ def test_exact_cycle_near_critical_speed(critical_speed_fig5, side):
             atol={"stick_duration": 1e-5 * ref["period"]},
             context=f"V = Vc (1 {side:+g})",
         )
+
+
+def test_a_non_default_gravity_matches_the_reference():
+    """g = 3.71 m/s² (Mars): F0, F1 are in units of M g, so g rescales forces and lengths."""
+    p, app = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0), dict(k=134.7, M=0.0109, V=5e-5)
+    ref = reference_cycle(**p, **app, g=3.71)
+    c = gf.stick_slip_cycle(gf.FrictionParams(**p), gf.Apparatus(**app, g=3.71))
+    assert int(c.status) == 0 and c.regime == _expected_regime(ref)
+    assert_close_pairs(
+        {key: (getattr(c, key), ref[key]) for key in OBSERVABLES}, rtol=EXACT_RTOL, context="g"
+    )
+    earth = gf.stick_slip_cycle(gf.FrictionParams(**p), gf.Apparatus(**app))
+    assert abs(float(earth.period) / float(c.period) - 1) > 1e-2  # g matters

@@ -3,10 +3,16 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_close_pairs
+from reference import reference_trajectory
 
 import granfric as gf
 
 P = gf.FrictionParams.paper()
+# About 10x the worst differences measured (on the scales v_max and F_max): v 1.1e-7,
+# F 2.1e-8 against the reference, F 2.3e-8 against the law (the smoothed τ starts at the
+# smoothed onset).
+SLIP_ATOL = {"v vs reference": 1e-6, "F vs reference": 2e-7, "F vs friction law": 2e-7}
 CASES = {
     "fig2": gf.Apparatus.paper_fig2(),
     "k1077_slow": gf.Apparatus.paper_fig5(5.67e-6),
@@ -28,7 +34,8 @@ def test_creep_during_a_stick_is_bounded(case):
     x = np.asarray(traj.x)
     creep = np.max(x) - np.min(x)
     slip_distance = float(app.V) * T  # the plate advances V T per cycle, nearly all in the slip
-    assert creep <= 1e-3 * slip_distance, (creep, slip_distance)
+    # 2-3e-5 measured at the default smoothing scale (docs/smoothing.md).
+    assert creep <= 3e-4 * slip_distance, (creep, slip_distance)
     # ... and the plate really is stuck there in the exact solution.
     v_exact = np.asarray(gf.simulate_exact(P, app, jnp.linspace(start, end, 50)).v)
     assert np.all(v_exact == 0)
@@ -47,25 +54,39 @@ def test_period_and_amplitude_converge_as_smoothing_shrinks():
             )
         )
     assert errors[0] > errors[1] > errors[2], errors
-    assert errors[2] < 2e-3, errors
+    assert errors[2] < 1e-3, errors  # 1.1e-4 measured (docs/smoothing.md)
 
 
-def test_smooth_trajectory_obeys_its_equation_of_motion():
-    """M ẍ = k δx − F holds along a smoothed slip (F is reported consistently).
-
-    The sample spacing cannot resolve the switching layers themselves (a few µs), so the
-    check covers the slip between them."""
+def test_smooth_slip_matches_the_reference_and_the_friction_law():
+    """Along a smoothed slip, away from the switching layers: the velocity and friction
+    force agree with the independent reference's trajectory, and the force is the friction
+    law M g [F0 + F1 exp(−(α τ)^n)] + b v evaluated on the smoothed velocity (τ from the
+    reference's slip onset; the smoothed onset lags it by the switching layer, ~µs)."""
     app = CASES["fig2"]
+    p = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0)
     onset = float(gf.first_slip_onset(P, app))
     slip = float(gf.stick_slip_cycle(P, app).slip_duration)
-    ts = jnp.linspace(onset + 0.02 * slip, onset + 0.98 * slip, 4001)
-    tr = gf.simulate_smooth(P, app, ts, rtol=1e-11, atol=1e-13)
-    v, t = np.asarray(tr.v), np.asarray(ts)
-    accel = np.gradient(v, t)
-    force = float(app.k) * np.asarray(tr.dx) - np.asarray(tr.F)
-    inner = slice(5, -5)
-    scale = np.max(np.abs(force))
-    np.testing.assert_allclose(float(app.M) * accel[inner], force[inner], atol=2e-3 * scale)
+    tau = np.linspace(0.02, 0.98, 201) * slip
+    ts = onset + tau
+    tr = gf.simulate_smooth(P, app, jnp.asarray(ts))
+    want = reference_trajectory(**p, k=float(app.k), M=float(app.M), V=float(app.V), t=ts)
+    Mg = float(app.M) * 9.81
+    v = np.asarray(tr.v)
+    law = Mg * (p["F0"] + p["F1"] * np.exp(-((p["alpha"] * tau) ** p["n"]))) + p["b"] * v
+    v_scale, F_scale = float(np.max(want["v"])), (p["F0"] + p["F1"]) * Mg
+    assert_close_pairs(
+        {
+            "v vs reference": (v, want["v"]),
+            "F vs reference": (tr.F, want["F"]),
+            "F vs friction law": (tr.F, law),
+        },
+        rtol=0.0,
+        atol={
+            "v vs reference": SLIP_ATOL["v vs reference"] * v_scale,
+            "F vs reference": SLIP_ATOL["F vs reference"] * F_scale,
+            "F vs friction law": SLIP_ATOL["F vs friction law"] * F_scale,
+        },
+    )
 
 
 def test_steady_sliding_is_recognised():
