@@ -1,4 +1,8 @@
-"""Autodiff gradients of period and amplitude against central finite differences (float64)."""
+"""Autodiff gradients of the cycle observables against central finite differences (float64).
+
+Every observable with a derivative (period, amplitude, v_max, slip duration, dx_min) in every
+input (the friction law's α, b, F0, F1, n and the apparatus' k, M, V, g), for both solvers.
+"""
 
 import jax
 import jax.numpy as jnp
@@ -7,23 +11,40 @@ import pytest
 
 import granfric as gf
 
-NAMES = ("alpha", "b", "F0", "F1", "n", "k", "M", "V")
-THETA0 = np.array([146.99, 0.392, 0.44, 0.22, 2.0, 134.7, 0.0109, 113.33e-6])
+OBSERVABLES = ("period", "amplitude", "v_max", "slip_duration", "dx_min")
+# About 10x the worst error measured (exact: 3.5e-5, d(amplitude)/dV, of a central difference
+# with step 1e-5; forward vs reverse mode: 3.5e-5).
+EXACT_TOL = 4e-4
+FORWARD_TOL = 1e-4
+# Smoothed solver at ε = 1e-4 (worst measured: 3.4e-5, d(period)/dk). Its slip duration
+# ends where ẋ falls through the smoothing velocity, whose derivative in V and g is 7.7e-2
+# off the exact one (2e-1 at ε = 1e-2): a quantity of the switching layer, checked loosely.
+SMOOTH_TOL = {name: 3e-4 for name in OBSERVABLES} | {"slip_duration": 0.2}
+NAMES = ("alpha", "b", "F0", "F1", "n", "k", "M", "V", "g")
+THETA0 = np.array([146.99, 0.392, 0.44, 0.22, 2.0, 134.7, 0.0109, 113.33e-6, 9.81])
 
 
 def _model(theta):
-    alpha, b, F0, F1, n, k, M, V = theta
-    return gf.FrictionParams(alpha=alpha, b=b, F0=F0, F1=F1, n=n), gf.Apparatus(k=k, M=M, V=V)
+    alpha, b, F0, F1, n, k, M, V, g = theta
+    return gf.FrictionParams(alpha=alpha, b=b, F0=F0, F1=F1, n=n), gf.Apparatus(k=k, M=M, V=V, g=g)
+
+
+def _stack(c):
+    return jnp.stack([getattr(c, name) for name in OBSERVABLES])
 
 
 def exact_observables(theta, rtol=1e-8, atol=1e-10):
-    c = gf.stick_slip_cycle(*_model(theta), rtol=rtol, atol=atol)
-    return jnp.stack([c.period, c.amplitude])
+    return _stack(gf.stick_slip_cycle(*_model(theta), rtol=rtol, atol=atol))
 
 
 def smooth_observables(theta, smoothing):
     c = gf.smooth_cycle(*_model(theta), smoothing=smoothing, rtol=1e-10, atol=1e-12, t_end=9.0)
-    return jnp.stack([c.period, c.amplitude])
+    return _stack(c)
+
+
+@pytest.fixture(scope="module")
+def values():
+    return np.asarray(exact_observables(jnp.asarray(THETA0)))
 
 
 @pytest.fixture(scope="module")
@@ -37,58 +58,63 @@ def finite_differences():
         up[i] += h
         down[i] -= h
         cols.append((np.asarray(f(jnp.asarray(up))) - np.asarray(f(jnp.asarray(down)))) / (2 * h))
-    return np.stack(cols, axis=1)  # (2 observables, 6 parameters)
+    return np.stack(cols, axis=1)  # (observables, parameters)
 
 
-def _relative_errors(jac, reference):
-    # F0 cancels from the slip dynamics (k δx = F_max at onset), so period and amplitude do
-    # not depend on it; zero derivatives are compared on the scale observable/parameter.
-    values = np.asarray(exact_observables(jnp.asarray(THETA0)))[:, None]
-    scale = np.maximum(np.abs(reference), 1e-6 * np.abs(values) / THETA0[None, :])
+def _relative_errors(jac, reference, values):
+    # F0 cancels from the slip dynamics (k δx = F_max at onset), so only dx_min depends on
+    # it; zero derivatives are compared on the scale observable/parameter.
+    scale = np.maximum(np.abs(reference), 1e-6 * np.abs(values)[:, None] / THETA0[None, :])
     return np.abs(jac - reference) / scale
 
 
-def test_exact_gradients_match_finite_differences(finite_differences):
-    jac = np.asarray(jax.jacrev(exact_observables)(jnp.asarray(THETA0)))
-    err = _relative_errors(jac, finite_differences)
-    failures = {
+def _failures(err, tol):
+    return {
         f"d{obs}/d{name}": float(err[i, j])
-        for i, obs in enumerate(("period", "amplitude"))
+        for i, obs in enumerate(OBSERVABLES)
         for j, name in enumerate(NAMES)
-        if not err[i, j] <= 1e-3
+        if not err[i, j] <= tol
     }
-    assert not failures, failures
+
+
+def test_exact_gradients_match_finite_differences(finite_differences, values):
+    jac = np.asarray(jax.jacrev(exact_observables)(jnp.asarray(THETA0)))
     f0 = NAMES.index("F0")
-    others = [j for j in range(len(NAMES)) if j != f0]
-    assert np.all(np.abs(finite_differences[:, others]) > 0)  # these parameters matter
-    # ... and F0 does not: relative sensitivity below 1e-8.
-    values = np.asarray(exact_observables(jnp.asarray(THETA0)))
-    assert np.all(np.abs(jac[:, f0]) * THETA0[f0] / values < 1e-8)
+    dx_min = OBSERVABLES.index("dx_min")
+    depends = np.ones_like(jac, dtype=bool)
+    depends[:, f0] = False
+    depends[dx_min, f0] = True  # dx_min = F_max M g/k minus the slip: F0 enters directly
+    # Where the derivative is zero a central difference is rounding noise: checked below.
+    err = np.where(depends, _relative_errors(jac, finite_differences, values), 0.0)
+    assert not _failures(err, EXACT_TOL), _failures(err, EXACT_TOL)
+    assert np.all(np.abs(finite_differences[depends]) > 0)  # these parameters matter
+    # ... and F0 does not move the slip: relative sensitivity below 1e-8.
+    rel_f0 = np.abs(jac[:, f0]) * THETA0[f0] / np.abs(values)
+    assert np.all(rel_f0[np.arange(len(OBSERVABLES)) != dx_min] < 1e-8), rel_f0
 
 
 def test_exact_forward_mode_agrees_with_reverse_mode():
     import diffrax
 
     def fwd(theta):
-        c = gf.stick_slip_cycle(*_model(theta), adjoint=diffrax.ForwardMode())
-        return jnp.stack([c.period, c.amplitude])
+        return _stack(gf.stick_slip_cycle(*_model(theta), adjoint=diffrax.ForwardMode()))
 
     jf = np.asarray(jax.jacfwd(fwd)(jnp.asarray(THETA0)))
     jr = np.asarray(jax.jacrev(exact_observables)(jnp.asarray(THETA0)))
-    np.testing.assert_allclose(jf, jr, rtol=1e-4, atol=1e-12 * np.max(np.abs(jr)))
+    np.testing.assert_allclose(jf, jr, rtol=FORWARD_TOL, atol=1e-12 * np.max(np.abs(jr)))
 
 
-def test_smooth_gradients_within_one_percent_and_converge(finite_differences):
-    """For alpha, b, F1, k, M, V. (The exact period does not depend on F0, while the
-    smoothing widths do, so the smoothed dT/dF0 is a spurious O(ε) number: 2e-5 relative
-    sensitivity at the default scale.)"""
-    checked = [NAMES.index(name) for name in ("alpha", "b", "F1", "k", "M", "V")]
+def test_smooth_gradients_match_and_converge_as_smoothing_shrinks(finite_differences, values):
+    """For every input but F0: the exact slip does not depend on F0, while the smoothing
+    widths do, so the smoothed d(slip)/dF0 is a spurious O(ε) number."""
+    checked = [j for j, name in enumerate(NAMES) if name != "F0"]
     worst = {}
     for smoothing in (1e-2, 1e-4):
         jac = np.asarray(
             jax.jacrev(lambda th: smooth_observables(th, smoothing))(jnp.asarray(THETA0))
         )
-        err = _relative_errors(jac, finite_differences)[:, checked]
-        worst[smoothing] = float(np.max(err))
-    assert worst[1e-4] <= 1e-2, worst
-    assert worst[1e-4] < worst[1e-2], worst
+        err = _relative_errors(jac, finite_differences, values)[:, checked]
+        worst[smoothing] = dict(zip(OBSERVABLES, np.max(err, axis=1).tolist(), strict=True))
+    for name in OBSERVABLES:
+        assert worst[1e-4][name] <= SMOOTH_TOL[name], (name, worst)
+        assert worst[1e-4][name] < worst[1e-2][name], (name, worst)
