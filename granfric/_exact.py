@@ -103,6 +103,8 @@ def _cond_restick(t, y, args, **kwargs):
 
 
 _EV_V, _EV_A, _EV_STICK, _NO_EVENT = 0, 1, 2, -1
+#: Velocity minima within this many solver errors of zero re-stick (a tangential re-stick).
+_MARGINAL = 10.0
 #: An oriented event function below -_PASSED_TOL at a segment's end crossed earlier in it.
 _PASSED_TOL = 1e-9
 
@@ -316,13 +318,16 @@ def _slip(d: Dimensionless, opts: SolverOptions):
         down_v = hit_v & (carry["sign_v"] > 0)
         v_peak = hit_a & (carry["sign_a"] > 0)
         v_trough = hit_a & (carry["sign_a"] < 0)
-        restuck = hit_stick | (v_trough & (v_e <= 0))
+        # Both tests below are equalities all along the slip when b = F1 = 0 (ẋ = V(1 − cos τ)
+        # touches zero at τ = 2π): a slack of the solver's error keeps rounding from deciding.
+        slack = _MARGINAL * (opts.rtol * d.a + opts.atol)
+        restuck = hit_stick | (v_trough & (v_e <= slack))
         # The bound of the module docstring: √(u² + u'²) + F1 E < a ⇒ never sticks again.
         u, du = v_e - d.a, _acceleration(t_e, s_e, v_e, d)
         remaining = d.F1 * jnp.exp(-avrami_exponent_term(t_e, d.alpha, d.n))
-        never_sticks = (v_e > 0) & (jnp.sqrt(u**2 + du**2) + remaining < d.a)
+        never_sticks = (v_e > slack) & (jnp.sqrt(u**2 + du**2) + remaining < d.a - slack)
         steady = (process & ~restuck & never_sticks) | (
-            (v_trough | at_horizon) & (v_e > 0) & saturated
+            (v_trough | at_horizon) & (v_e > slack) & saturated
         )
 
         outcome = carry["outcome"]
@@ -358,7 +363,8 @@ def _dimensionless_cycle(d: Dimensionless, opts: SolverOptions):
     nan = jnp.asarray(jnp.nan, d.a.dtype)
 
     slip_duration = jnp.where(restuck, r["t_end"], nan)
-    stick_duration = jnp.where(restuck, (d.F_max - r["s_end"]) / d.a, nan)
+    # A tangential re-stick ends the slip at k δx = F_max up to rounding: no stick.
+    stick_duration = jnp.where(restuck, jnp.maximum(d.F_max - r["s_end"], 0.0) / d.a, nan)
     period = slip_duration + stick_duration
     dx_max = jnp.where(restuck, r["dx_max"], nan)
     dx_min = jnp.where(restuck, r["dx_min"], nan)

@@ -349,9 +349,11 @@ def reference_cycle(
 
     dx_onset = sc.Fmax / k
     u_end = float(slip(slip.s_end)[0])
-    dx_restick = dx_onset + sc.L * u_end
-    if k * dx_restick >= sc.Fmax:
+    # A tangential re-stick (F1 = b = 0: ẋ = V (1 - cos t) touches zero at t = 2π with the
+    # spring back at Fmax) ends at k dx = Fmax up to the integration error: a zero stick.
+    if u_end > 1e-9:
         raise RuntimeError("re-stick with k dx >= Fmax: the plate could not stick")
+    dx_restick = min(dx_onset + sc.L * u_end, dx_onset)
     u_candidates_max = [0.0] + [u for _, u in slip.up]
     u_candidates_min = [u_end] + [u for _, u in slip.down]
     dx_max = dx_onset + sc.L * max(u_candidates_max)
