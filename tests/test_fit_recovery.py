@@ -6,8 +6,6 @@ paper's, with 1 % Gaussian noise; the fit starts from the paper's values.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import reference as ref
 
@@ -99,7 +97,12 @@ def test_recovers_parameters_from_reference_data(tmp_path):
         # the true value lies within 4 stderr, and the stderr is not absurdly small
         assert err is not None and abs(got - want) <= 4 * err + 1e-12, (name, got, want, err)
     # the time origin of the deflection series is found (data t = model t - 11.3 s)
+    # (data t = model t - 11.3 s): the model reads data time t as the phase (t - t_offset)
+    # mod T after a slip onset, so t_offset = t_onset - 11.3 s modulo the period.
     (off,) = [n for n in result.nuisances if n["name"] == "t_offset"]
-    assert math.isfinite(off["value"])
+    T = ref.reference_cycle(**TRUE, k=134.7, M=M, V=113.33e-6)["period"]
+    t_onset = (TRUE["F0"] + TRUE["F1"]) * M * G / (134.7 * 113.33e-6)
+    miss = (off["value"] - (t_onset - 11.3) + T / 2) % T - T / 2
+    assert abs(miss) <= 1e-3 * T, (off["value"], t_onset - 11.3, T)  # 1.1e-4 T measured
     assert {c["file"] for c in result.curves} == {c.file for c in ds.curves}
     assert all(c["rms_weighted"] < 1.5 for c in result.curves)

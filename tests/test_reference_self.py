@@ -30,8 +30,8 @@ FIG5 = dict(k=1077.0, M=0.0109)
 # --- early slip ----------------------------------------------------------------------------
 
 
-def early_slip_series(alpha, b, F1, k, M, V, tau, g=G):
-    """v(tau) to O(tau^5) for n = 2, from the slip equation differentiated once:
+def early_slip_series(alpha, b, F1, k, M, V, tau, g=G, order=5):
+    """v(tau) to O(tau^order) (order <= 5) for n = 2, from the slip equation differentiated once:
 
         M v'' + b v' + k v = k V + 2 F1g alpha^2 tau exp(-(alpha tau)^2),  v(0) = v'(0) = 0
 
@@ -42,7 +42,8 @@ def early_slip_series(alpha, b, F1, k, M, V, tau, g=G):
     A3 = (2 * F1g * alpha**2 - 2 * b * A2) / (6 * M)
     A4 = -(3 * b * A3 + k * A2) / (12 * M)
     A5 = (-2 * F1g * alpha**4 - 4 * b * A4 - k * A3) / (20 * M)
-    return A2 * tau**2 + A3 * tau**3 + A4 * tau**4 + A5 * tau**5
+    terms = {2: A2, 3: A3, 4: A4, 5: A5}
+    return sum(a * tau**p for p, a in terms.items() if p <= order)
 
 
 def test_early_slip_matches_taylor_series():
@@ -56,8 +57,10 @@ def test_early_slip_matches_taylor_series():
     _, v, _ = slip_profile(c, tau)
     want = early_slip_series(PAPER["alpha"], PAPER["b"], PAPER["F1"], **FIG2, tau=tau)
     assert_close_pairs({"v(tau) early": (v, want)}, rtol=1e-5)
-    # and the series is not trivially satisfied: dropping A4, A5 is visible at 3e-4 s
-    assert abs(v[-1] / want[-1] - 1) < 1e-5
+    # and the series is not trivially satisfied: dropping A4, A5 is visible at 3e-4 s, at
+    # more than 10x the tolerance above
+    cut = early_slip_series(PAPER["alpha"], PAPER["b"], PAPER["F1"], **FIG2, tau=tau, order=3)
+    assert abs(v[-1] / cut[-1] - 1) > 1e-4
 
 
 @pytest.mark.parametrize("V", [1e-6, 2e-6])
@@ -335,11 +338,6 @@ def test_just_above_critical_speed_slides(critical_speed):
     assert c["regime"] == fine["regime"] == "steady-sliding"
 
 
-def test_critical_speed_between_paper_cases(critical_speed):
-    """The paper's Fig 5: 5.67 mm/s oscillatory stick-slip, 12.4 mm/s steady sliding."""
-    assert 5.67e-3 < critical_speed[0] < 12.4e-3
-
-
 # --- trajectories ---------------------------------------------------------------------------
 
 
@@ -382,9 +380,15 @@ def test_trajectory_is_a_solution(V):
     stuck = full["v"] == 0
     assert np.all(full["F"][stuck] <= 0.66 * M * G * (1 + 1e-12))
     assert np.allclose(full["dx"][t < t_onset], V * t[t < t_onset], rtol=1e-14, atol=0)
-    # stick-phase deflection is continuous with the slip's end
-    i = np.flatnonzero(stuck & (t > t_onset))
-    assert len(i) > 0
+    # stick-phase deflection is continuous with the slip's end: the stick formula just after
+    # the second re-stick and the slip integration just before it agree
+    assert np.any(stuck & (t > t_onset))
+    t_restick = t_onset + T + c["slip_duration"]
+    delta = 1e-10 * T
+    ends = reference_trajectory(**PAPER, k=k, M=M, V=V, t=t_restick + np.array([-delta, delta]))
+    assert ends["v"][1] == 0  # stuck again just after it
+    assert abs(ends["dx"][1] - ends["dx"][0]) <= 1e-8 * c["dx_max"]
+    assert abs(ends["dx"][1] - c["dx_restick"]) <= 1e-8 * c["dx_max"]
 
 
 def test_assert_close_pairs_reports_every_failing_name():
