@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from reference import reference_trajectory
 
 import granfric as gf
 from fitting.cli import main
@@ -65,9 +66,17 @@ def test_trajectory_csv(tmp_path, capsys):
     assert rows[0] == ["t", "x", "v", "dx", "F"]
     data = np.array(rows[1:], dtype=float)
     assert data.shape == (301, 5)
-    t, x, dx = data[:, 0], data[:, 1], data[:, 3]
-    np.testing.assert_allclose(dx, 113.33e-6 * t - x, atol=1e-12)
+    t = data[:, 0]
     assert t[-1] == 6.0
+    # Every column against the independent reference trajectory (written to 11 digits; the
+    # solver matches the reference to ~1e-8 of each variable's scale).
+    want = reference_trajectory(
+        alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0, k=134.7, M=0.0109, V=113.33e-6, t=t
+    )
+    for j, name in enumerate(("x", "v", "dx", "F"), start=1):
+        scale = np.max(np.abs(want[name]))
+        np.testing.assert_allclose(data[:, j], want[name], atol=1e-7 * scale, err_msg=name)
+    assert np.any(want["v"] > 0) and np.any(want["v"] == 0)
     # An existing file is never replaced without --force.
     before = path.read_bytes()
     assert main(["simulate", *FIG2, "--out", str(path)]) == 2

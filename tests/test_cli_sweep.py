@@ -78,6 +78,15 @@ def test_npz_has_an_array_per_column(tmp_path, capsys):
     sliding = data["regime"] == "steady-sliding"
     assert np.all(np.isnan(data["period"][sliding]))
     assert np.all(np.isfinite(data["period"][~sliding]))
+    # --F1 0.3 reached the solver: the rows are the F1 = 0.3 cycles, not the paper's.
+    V = np.geomspace(1e-4, 2e-2, 7)
+    c = gf.sweep(
+        gf.FrictionParams(alpha=146.99, b=0.392, F0=0.44, F1=0.3),
+        gf.Apparatus(k=1077.0, M=0.0109, V=V),
+        chunk_size=7,
+        progress=False,
+    )
+    np.testing.assert_array_equal(data["amplitude"][7:], np.asarray(c.amplitude))
 
 
 def test_vc_json_matches_critical_velocity(capsys):

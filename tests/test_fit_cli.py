@@ -89,6 +89,17 @@ def test_cli_json_and_f0_not_identifiable(slip_dir, tmp_path, capsys):
     assert "--force" in err and len(err.splitlines()) == 1
 
 
+def test_cli_smooth_method_recovers_the_reference_parameters(slip_dir, capsys):
+    """--method smooth fits the smoothed ODE to the same reference data: α, b, F1 within 3 %
+    of the values the data were made with, as the exact fit above."""
+    argv = ["fit", str(slip_dir), "--json", "--quiet", "--method", "smooth"]
+    assert main([*argv, "--init", "alpha=100,b=0.5,F1=0.28"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["converged"] is True
+    for name in ("alpha", "b", "F1"):
+        assert abs(report["params"][name] - TRUE[name]) <= 0.03 * TRUE[name], name
+
+
 @pytest.mark.parametrize(
     "flags",
     [

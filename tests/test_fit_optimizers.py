@@ -36,8 +36,9 @@ def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
 
 def test_multistart_keeps_the_best_start(setup):
     ds, free, problem, reference = setup
-    result = fitting.fit(ds, free, starts=3, seed=1, problem=problem)
-    assert result.settings["starts"] == 3
+    # start 0 is the reference's own start, so one perturbed start more is the check
+    result = fitting.fit(ds, free, starts=2, seed=1, problem=problem)
+    assert result.settings["starts"] == 2
     assert result.loss <= reference.loss * (1 + 1e-9)
     np.testing.assert_allclose(
         [result.params[n] for n in free], [reference.params[n] for n in free], rtol=1e-4
