@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
-from ._exact import _acceleration, _slip_field
+from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, _acceleration, _slip_field
 from ._params import Apparatus, FrictionParams, in_graph_valid
 
 
@@ -63,6 +63,11 @@ def _with_drive(d: Dimensionless, a) -> Dimensionless:
 def _critical(params, k, M, g, rtol, atol, iterations):
     apparatus = Apparatus(k=k, M=M, V=1.0, g=g)  # V is a placeholder for the scalings
     valid = in_graph_valid(params, apparatus)
+    # Invalid points of a traced batch compute a safe stand-in (see granfric._exact._sanitise).
+    params, apparatus = (
+        jax.tree.map(lambda x, s: jnp.where(valid, x, s), tree, safe)
+        for tree, safe in ((params, _SAFE_PARAMS), (apparatus, _SAFE_APPARATUS))
+    )
     d = to_dimensionless(params, apparatus)  # its `a` is overwritten below
 
     def vmin(log_a, d=d):
@@ -132,7 +137,10 @@ def critical_velocity(
         iterations: regula-falsi iterations.
 
     Returns:
-        V_c in m/s; NaN if inputs are invalid or no bracket was found.
+        V_c in m/s; NaN for invalid inputs inside a traced batch, or if no bracket was found.
+
+    Raises:
+        ValueError: a concrete ``k``, ``M`` or ``g`` that is not finite and > 0.
 
     Example:
         >>> import granfric as gf
@@ -140,4 +148,5 @@ def critical_velocity(
         0.010462
     """
     k, M, g = (jnp.asarray(x, dtype=float) for x in (k, M, g))
+    Apparatus(k=k, M=M, V=1.0, g=g)  # a concrete invalid k, M or g: ValueError naming it
     return _critical(params, k, M, g, rtol, atol, iterations)

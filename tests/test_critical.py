@@ -25,18 +25,17 @@ def _vc(p, k):
     return float(gf.critical_velocity(gf.FrictionParams(**p), k, M))
 
 
+# V_c agrees with a bisection on the reference to ~1e-9 relative; the bracket is 10x that.
+BRACKET = 1e-8
+
+
 @pytest.mark.parametrize("p, k", CASES)
-def test_vc_brackets_the_reference_transition_to_0_1_percent(p, k):
+def test_vc_brackets_the_reference_transition_to_1e_8(p, k):
     Vc = _vc(p, k)
-    below = reference_cycle(**p, k=k, M=M, V=Vc * (1 - 1e-3), **FINE)
-    above = reference_cycle(**p, k=k, M=M, V=Vc * (1 + 1e-3), **FINE)
+    below = reference_cycle(**p, k=k, M=M, V=Vc * (1 - BRACKET), **FINE)
+    above = reference_cycle(**p, k=k, M=M, V=Vc * (1 + BRACKET), **FINE)
     assert below["regime"] == "stick-slip", (k, Vc)
     assert above["regime"] == "steady-sliding", (k, Vc)
-
-
-def test_paper_vc_matches_the_reference_bisection():
-    # The reference author's bisection with tests/reference.py: 10.4619 mm/s.
-    assert _vc(PAPER, 1077.0) == pytest.approx(10.4619e-3, rel=1e-5)
 
 
 @pytest.mark.parametrize("k", [134.7, 1077.0])
@@ -54,19 +53,42 @@ def test_a_sign_check_of_the_velocity_lands_low(k):
 
 
 def _vc_of(theta):
-    alpha, b, F1, k, mass = theta
-    params = gf.FrictionParams(alpha=alpha, b=b, F0=0.44, F1=F1, n=2.0)
-    return gf.critical_velocity(params, k, mass)
+    alpha, b, F1, n, k, mass, g = theta
+    params = gf.FrictionParams(alpha=alpha, b=b, F0=0.44, F1=F1, n=n)
+    return gf.critical_velocity(params, k, mass, g)
+
+
+_vc_jit = jax.jit(_vc_of)
+GRAD_NAMES = ("alpha", "b", "F1", "n", "k", "M", "g")
+# About 10x the worst relative difference measured against a central difference, step 1e-5.
+GRAD_RTOL = 1e-3
 
 
 def test_gradient_matches_central_differences():
-    names = ("alpha", "b", "F1", "k", "M")
-    theta = jnp.array([146.99, 0.392, 0.22, 1077.0, M])
+    theta = jnp.array([146.99, 0.392, 0.22, 2.0, 1077.0, M, 9.81])
     grad = np.asarray(jax.grad(_vc_of)(theta))
-    for i, name in enumerate(names):
-        h = 1e-5 * float(theta[i])
-        step = jnp.zeros(5).at[i].set(h)
-        fd = (float(_vc_of(theta + step)) - float(_vc_of(theta - step))) / (2 * h)
-        assert grad[i] == pytest.approx(fd, rel=1e-3), name
-
     assert np.all(np.isfinite(grad))
+    for i, name in enumerate(GRAD_NAMES):
+        h = 1e-5 * float(theta[i])
+        step = jnp.zeros(len(theta)).at[i].set(h)
+        fd = (float(_vc_jit(theta + step)) - float(_vc_jit(theta - step))) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=GRAD_RTOL), name
+
+
+@pytest.mark.parametrize("field, value", [("k", -5.0), ("M", 0.0), ("g", float("nan"))])
+def test_invalid_concrete_input_is_an_error_naming_it(field, value):
+    args = dict(k=1077.0, M=M, g=9.81) | {field: value}
+    with pytest.raises(ValueError, match=rf"Apparatus\.{field} = {value!r}"):
+        gf.critical_velocity(gf.FrictionParams.paper(), **args)
+
+
+def test_vmap_flags_an_invalid_point_and_keeps_the_valid_one():
+    ks = jnp.array([1077.0, -5.0])
+    params = gf.FrictionParams.paper()
+    vc = np.asarray(jax.vmap(lambda k: gf.critical_velocity(params, k, M))(ks))
+    assert np.isnan(vc[1])
+    assert vc[0] == pytest.approx(_vc(PAPER, 1077.0), rel=1e-12)
+    # ... and reverse mode through that batch is the valid point's derivative, not NaN.
+    grad = jax.grad(lambda k: jnp.nansum(jax.vmap(lambda k: gf.critical_velocity(params, k, M))(k)))
+    dk = np.asarray(grad(ks))
+    assert np.isfinite(dk[0]) and dk[0] != 0 and dk[1] == 0

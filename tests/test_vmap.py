@@ -1,8 +1,11 @@
 """jit, vmap and grad pass through both solvers; a bad point in a batch is flagged, not fatal."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
+from reference import reference_cycle, reference_trajectory
 
 import granfric as gf
 
@@ -38,12 +41,17 @@ def test_vmap_over_friction_parameters_and_pytree_inputs():
     apparatus = gf.Apparatus.paper_fig2()
     batch = jax.vmap(gf.stick_slip_cycle, in_axes=(0, None))(params, apparatus)
     assert np.all(np.asarray(batch.status) == 0)
-    # Larger F1: more weakening, larger amplitude.
-    assert np.all(np.diff(np.asarray(batch.amplitude)[[0, 1]]) != 0)
     single = gf.stick_slip_cycle(
         gf.FrictionParams(alpha=300.0, b=0.392, F0=0.44, F1=0.3), apparatus
     )
     np.testing.assert_allclose(float(batch.period[2]), float(single.period), rtol=1e-12)
+    # Each element is its own parameter set: against the independent reference (the exact
+    # solver matches it to < 5e-10, tests/test_against_reference.py).
+    for i in range(n):
+        p = {name: float(getattr(params, name)[i]) for name in ("alpha", "b", "F0", "F1", "n")}
+        ref = reference_cycle(**p, k=134.7, M=0.0109, V=113.33e-6)
+        for name in ("period", "amplitude"):
+            np.testing.assert_allclose(float(getattr(batch, name)[i]), ref[name], rtol=5e-9)
 
 
 def test_jit_of_a_user_function():
@@ -108,10 +116,43 @@ def test_smooth_solver_vmaps_and_flags_invalid_points():
 
 
 def test_trajectories_vmap():
-    ts = jnp.linspace(0.0, 10.0, 50)
+    ts = jnp.linspace(0.0, 10.0, 1000)  # 10 ms apart: samples inside each slip
     Vs = jnp.array([100e-6, 113.33e-6])
     traj = jax.vmap(lambda V: gf.simulate_exact(P, gf.Apparatus(k=134.7, M=0.0109, V=V), ts))(Vs)
-    assert traj.x.shape == (2, 50)
-    np.testing.assert_allclose(
-        np.asarray(traj.dx), np.asarray(Vs)[:, None] * ts - np.asarray(traj.x), atol=1e-15
+    assert traj.x.shape == (2, 1000)
+    # Each row against the independent reference trajectory, to 1e-7 of the largest value
+    # (tests/test_against_reference.py measures ~1e-8).
+    p = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0)
+    for i, V in enumerate(np.asarray(Vs)):
+        want = reference_trajectory(**p, k=134.7, M=0.0109, V=float(V), t=np.asarray(ts))
+        for name in ("x", "v", "dx", "F"):
+            got = np.asarray(getattr(traj, name)[i])
+            np.testing.assert_allclose(got, want[name], atol=1e-7 * np.max(np.abs(want[name])))
+        assert np.any(want["v"] > 0) and np.any(want["v"] == 0)  # both phases are sampled
+
+
+@pytest.mark.parametrize(
+    "field, bad", [("b", -0.1), ("n", 0.0), ("F0", 0.0)], ids=["b<0", "n=0", "F0+F1=0"]
+)
+def test_invalid_friction_law_in_vmap_and_sweep_is_flagged(field, bad):
+    """b < 0, n = 0 and F0 + F1 = 0 (with F1 = 0) cannot be built concretely; inside vmap, or
+    in a batch changed with eqx.tree_at (which skips the check), they are flagged."""
+
+    def law(value):
+        fields = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0) | {field: value}
+        if field == "F0":
+            fields["F1"] = 0.0
+        return gf.FrictionParams(**fields)
+
+    values = jnp.array([0.392 if field == "b" else 2.0 if field == "n" else 0.44, bad])
+    app = gf.Apparatus.paper_fig2()
+    batch = jax.vmap(lambda x: gf.stick_slip_cycle(law(x), app))(values)
+    assert list(np.asarray(batch.status)) == [0, 1]
+    assert np.isfinite(float(batch.dx_steady[0])) and np.isnan(float(batch.dx_steady[1]))
+    two = gf.FrictionParams(
+        alpha=146.99, b=0.392, F0=0.44, F1=0.0 if field == "F0" else 0.22, n=jnp.full(2, 2.0)
     )
+    two = eqx.tree_at(lambda q: getattr(q, field), two, values)
+    swept = gf.sweep(two, app, chunk_size=2, progress=False)
+    assert list(np.asarray(swept.status)) == [0, 1]
+    np.testing.assert_allclose(float(swept.dx_steady[0]), float(batch.dx_steady[0]), rtol=1e-12)
