@@ -60,8 +60,9 @@ def _vc_of(theta):
 
 _vc_jit = jax.jit(_vc_of)
 GRAD_NAMES = ("alpha", "b", "F1", "n", "k", "M", "g")
-# About 10x the worst relative difference measured against a central difference, step 1e-5.
-GRAD_RTOL = 1e-3
+# About 10x the worst relative difference measured against a central difference, step 1e-5
+# (2e-7, in n; dV_c/dg is exact: V_c is proportional to g).
+GRAD_RTOL = 2e-6
 
 
 def test_gradient_matches_central_differences():
