@@ -67,14 +67,9 @@ SATURATION_EXPONENT = 36.0
 # Outcomes of the slip integration.
 _RUNNING, _RESTUCK, _STEADY, _UNDETERMINED, _FAILED = 0, 1, 2, 3, 4
 
-_SAFE = Dimensionless(
-    a=jnp.asarray(1e-3),
-    b=jnp.asarray(0.3),
-    alpha=jnp.asarray(1.3),
-    F0=jnp.asarray(0.44),
-    F1=jnp.asarray(0.22),
-    n=jnp.asarray(2.0),
-)
+# Stand-ins for invalid points of a traced batch (the paper's Fig 2 setup, which re-sticks).
+_SAFE_PARAMS = FrictionParams.paper()
+_SAFE_APPARATUS = Apparatus.paper_fig2()
 
 
 def _acceleration(tau, s, v, d: Dimensionless):
@@ -109,6 +104,8 @@ def _cond_restick(t, y, args, **kwargs):
 
 
 _EV_V, _EV_A, _EV_STICK, _NO_EVENT = 0, 1, 2, -1
+#: Velocity minima within this many solver errors of zero re-stick (a tangential re-stick).
+_MARGINAL = 10.0
 #: An oriented event function below -_PASSED_TOL at a segment's end crossed earlier in it.
 _PASSED_TOL = 1e-9
 
@@ -322,13 +319,16 @@ def _slip(d: Dimensionless, opts: SolverOptions):
         down_v = hit_v & (carry["sign_v"] > 0)
         v_peak = hit_a & (carry["sign_a"] > 0)
         v_trough = hit_a & (carry["sign_a"] < 0)
-        restuck = hit_stick | (v_trough & (v_e <= 0))
+        # Both tests below are equalities all along the slip when b = F1 = 0 (ẋ = V(1 − cos τ)
+        # touches zero at τ = 2π): a slack of the solver's error keeps rounding from deciding.
+        slack = _MARGINAL * (opts.rtol * d.a + opts.atol)
+        restuck = hit_stick | (v_trough & (v_e <= slack))
         # The bound of the module docstring: √(u² + u'²) + F1 E < a ⇒ never sticks again.
         u, du = v_e - d.a, _acceleration(t_e, s_e, v_e, d)
         remaining = d.F1 * jnp.exp(-avrami_exponent_term(t_e, d.alpha, d.n))
-        never_sticks = (v_e > 0) & (jnp.sqrt(u**2 + du**2) + remaining < d.a)
+        never_sticks = (v_e > slack) & (jnp.sqrt(u**2 + du**2) + remaining < d.a - slack)
         steady = (process & ~restuck & never_sticks) | (
-            (v_trough | at_horizon) & (v_e > 0) & saturated
+            (v_trough | at_horizon) & (v_e > slack) & saturated
         )
 
         outcome = carry["outcome"]
@@ -364,7 +364,8 @@ def _dimensionless_cycle(d: Dimensionless, opts: SolverOptions):
     nan = jnp.asarray(jnp.nan, d.a.dtype)
 
     slip_duration = jnp.where(restuck, r["t_end"], nan)
-    stick_duration = jnp.where(restuck, (d.F_max - r["s_end"]) / d.a, nan)
+    # A tangential re-stick ends the slip at k δx = F_max up to rounding: no stick.
+    stick_duration = jnp.where(restuck, jnp.maximum(d.F_max - r["s_end"], 0.0) / d.a, nan)
     period = slip_duration + stick_duration
     dx_max = jnp.where(restuck, r["dx_max"], nan)
     dx_min = jnp.where(restuck, r["dx_min"], nan)
@@ -397,11 +398,19 @@ def _dimensionless_cycle(d: Dimensionless, opts: SolverOptions):
 
 
 def _sanitise(params: FrictionParams, apparatus: Apparatus):
-    """Replace invalid (traced) inputs by safe ones so a batch never crashes or hangs."""
+    """Replace invalid (traced) inputs by safe ones so a batch never crashes or hangs.
+
+    The SI inputs themselves are replaced, before anything is derived from them: a NaN scale
+    (e.g. √(M/k) at k < 0) masked only afterwards would still meet a zero cotangent in the
+    backward pass, and 0 · NaN = NaN would reach the event root finder's linear solve.
+    """
     valid = in_graph_valid(params, apparatus)
-    d = to_dimensionless(params, apparatus)
-    d = jax.tree.map(lambda x, safe: jnp.where(valid, x, safe), d, _SAFE)
-    return valid, d
+
+    def pick(tree, safe):
+        return jax.tree.map(lambda x, s: jnp.where(valid, x, s), tree, safe)
+
+    apparatus = pick(apparatus, _SAFE_APPARATUS)
+    return valid, to_dimensionless(pick(params, _SAFE_PARAMS), apparatus), apparatus
 
 
 def stick_slip_cycle(
@@ -456,7 +465,7 @@ def stick_slip_cycle(
 
 @eqx.filter_jit
 def _cycle_si(params, apparatus, opts):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
     t_unit, x_unit, v_unit = (
         time_scale(apparatus),
@@ -484,7 +493,7 @@ def _cycle_si(params, apparatus, opts):
 
 @eqx.filter_jit
 def _trajectory(params, apparatus, ts, opts, traj_max_steps):
-    valid, d = _sanitise(params, apparatus)
+    valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
     t_unit, x_unit, v_unit = (
         time_scale(apparatus),

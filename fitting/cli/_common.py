@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 
 #: Output extensions of ``sweep`` and ``phase-diagram``.
@@ -132,6 +133,52 @@ def check_out(args, allowed, *, check_exists: bool = True) -> Path:
             f"--out {args.out!r}: unknown extension {out.suffix or '(none)'!r}; "
             f"expected one of {', '.join(allowed)}",
         )
-    if check_exists and out.exists() and not args.force:
-        fail(args.command, f"{out} exists; pass --force to overwrite it")
-    return out
+    if not check_exists:  # another process writes it
+        return out
+    return check_output_path(out, force=args.force, prog=f"granfric {args.command}")
+
+
+def check_output_path(
+    path: str | Path, *, force: bool, prog: str, folder: bool = False, empty: bool = False
+) -> Path:
+    """Refuse an output path that cannot or must not be written, on one line (exit 2).
+
+    Args:
+        path: the output file (or, with ``folder``, the output folder).
+        force: whether the user passed --force (an existing file, or a non-empty folder
+            when ``empty``, may then be replaced).
+        prog: the command's name for the message, e.g. ``"granfric simulate"``.
+        folder: ``path`` is a folder the command writes files into.
+        empty: with ``folder``: an existing non-empty folder needs --force.
+
+    Returns:
+        ``path`` as a :class:`~pathlib.Path`.
+
+    Raises:
+        UsageError: ``path`` (or a folder above it) is a file where a folder is needed, is a
+            folder where a file is needed, exists without --force, or the nearest existing
+            folder above it is not writable.
+    """
+    path = Path(path)
+
+    def fail(why: str):
+        raise UsageError(f"{prog}: error: cannot write {path}: {why}")
+
+    if path.exists() or path.is_symlink():
+        if folder and not path.is_dir():
+            fail("it exists and is not a folder")
+        if not folder and path.is_dir():
+            fail("it is a folder; expected a file name")
+        if not force and (not folder or (empty and any(path.iterdir()))):
+            what = "exists and is not empty" if folder else "exists"
+            fail(f"it {what}; pass --force to overwrite it")
+    parent = path if folder and path.is_dir() else path.parent
+    while not parent.exists():
+        if parent.is_symlink():
+            fail(f"{parent} is a broken link")
+        parent = parent.parent
+    if not parent.is_dir():
+        fail(f"{parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        fail(f"folder {parent} is not writable")
+    return path

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._common import UsageError, finite_float
+from ._common import UsageError, check_output_path, finite_float
 
 
 def add_parser(sub) -> None:
@@ -41,6 +41,7 @@ def add_parser(sub) -> None:
 def run_import(args) -> int:
     from .._data import import_wpd
 
+    check_output_path(args.into, force=args.force, prog="granfric data import-wpd", folder=True)
     try:
         path = import_wpd(
             args.export,
@@ -67,6 +68,13 @@ def run_make_synthetic(args) -> int:
 
     from .._data import SEED, make_synthetic
 
+    check_output_path(
+        args.directory,
+        force=args.force,
+        prog="granfric data make-synthetic",
+        folder=True,
+        empty=True,
+    )
     try:
         path = make_synthetic(
             args.directory, seed=SEED if args.seed is None else args.seed, force=args.force

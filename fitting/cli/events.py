@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
-from ._common import UsageError, finite_float, print_json
+from ._common import UsageError, check_output_path, finite_float, print_json
 
 _PROG = "granfric events"
 SERIES = ("force_series", "deflection_series")
@@ -50,26 +49,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _check_output_dir(path: Path, flag: str, force: bool, names=None) -> None:
-    """Refuse a directory we may not write, or one holding files we would overwrite."""
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"{_PROG}: error: {flag} {path} exists and is not a directory")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(f"{_PROG}: error: {flag} {path} is not writable")
-        if not force and any(path.iterdir()):
-            raise UsageError(
-                f"{_PROG}: error: {flag} {path} exists and is not empty; pass --force to "
-                "overwrite it"
-            )
-        return
-    parent = path.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{_PROG}: error: {flag} {path}: cannot create it in {parent}")
-
-
 def _stem(file: str) -> str:
     name = Path(file).name
     for suffix in (".gz", ".csv"):
@@ -86,9 +65,9 @@ def run(args) -> int:
     out = Path(args.out) if args.out else None
     to_ds = Path(args.to_dataset) if args.to_dataset else None
     if out is not None:
-        _check_output_dir(out, "--out", args.force)
+        check_output_path(out, force=args.force, prog=_PROG, folder=True, empty=True)
     if to_ds is not None:
-        _check_output_dir(to_ds, "--to-dataset", args.force)
+        check_output_path(to_ds, force=args.force, prog=_PROG, folder=True, empty=True)
     if out is not None and to_ds is not None and out.resolve() == to_ds.resolve():
         raise UsageError(f"{_PROG}: error: --out and --to-dataset must be different directories")
 
