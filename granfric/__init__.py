@@ -45,6 +45,13 @@ from ._profiles import FrictionLoop as FrictionLoop
 from ._profiles import first_slip_onset as first_slip_onset
 from ._profiles import friction_velocity_loop as friction_velocity_loop
 from ._profiles import slip_velocity_profile as slip_velocity_profile
+from ._random_threshold import EVENT_STATUSES as EVENT_STATUSES
+from ._random_threshold import SlipEvents as SlipEvents
+from ._random_threshold import draw_thresholds as draw_thresholds
+from ._random_threshold import random_threshold_slips as random_threshold_slips
+from ._random_threshold import sample_recording as sample_recording
+from ._random_threshold import slips_from_thresholds as slips_from_thresholds
+from ._random_threshold import threshold_slip_force as threshold_slip_force
 from ._results import REGIMES as REGIMES
 from ._results import STATUSES as STATUSES
 from ._results import Cycle as Cycle

@@ -256,6 +256,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
         disabled=jnp.asarray(_NO_EVENT),
         outcome=jnp.asarray(_RUNNING),
         dx_max=-inf,
+        t_dx_max=jnp.asarray(jnp.nan, dtype),  # time of the force peak (largest δx)
         dx_min=inf,
         v_max=-inf,
         t_end=jnp.asarray(jnp.nan, dtype),
@@ -339,6 +340,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
         new = dict(carry)
         new["outcome"] = outcome
         new["dx_max"] = jnp.where(up_v, jnp.maximum(carry["dx_max"], s_e), carry["dx_max"])
+        new["t_dx_max"] = jnp.where(up_v & (s_e > carry["dx_max"]), t_e, carry["t_dx_max"])
         new["dx_min"] = jnp.where(down_v, jnp.minimum(carry["dx_min"], s_e), carry["dx_min"])
         new["v_max"] = jnp.where(v_peak, jnp.maximum(carry["v_max"], v_e), carry["v_max"])
         new["sign_v"] = jnp.where(hit_v, -carry["sign_v"], carry["sign_v"])
