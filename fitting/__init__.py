@@ -20,6 +20,9 @@ from ._wpd import import_wpd as import_wpd
 
 _FIT_NAMES = {
     "fit": "._fit",
+    "fit_events": "._event_fit",
+    "EventFitResult": "._event_fit",
+    "EventProblem": "._event_fit",
     "FitResult": "._fit",
     "FitProblem": "._model",
     "gauss_newton": "._uncertainty",

@@ -1,0 +1,666 @@
+"""Event-conditioned fit: α, b, F0 from the slips of irregular stick-slip recordings.
+
+A periodic limit cycle cannot follow an irregular recording (it drifts out of phase within
+a few cycles). Here each recorded slip is compared with the model slip that starts from
+rest at that event's own threshold (``granfric.threshold_slip_force``; the random-threshold
+model of ``granfric.random_threshold_slips``):
+
+    F_model(t) = slip from rest at F_onset,i = F0 + F1_i, aligned at t_onset,i + δt_i,
+
+on a window from a little before the onset to a little after the re-stick (the stick
+ramps on both sides are part of the model). Parameters:
+
+- shared by every event of every recording: log α, log b, log F0 (the free ones; n and
+  the others fixed);
+- per event (nuisances): log F1_i and the onset shift δt_i (in units of the recording's
+  √(M/k)). F_onset = F0 + F1_i is pinned by the recorded force at the onset; given it, the
+  event's size (how far the force falls, F_onset − F_restick ≈ 2 F1_i) pins F1_i, so F0 is
+  identifiable from the event sizes. F1_i is parametrised by its logarithm so that no
+  step of the optimiser can make a threshold fall below F0.
+
+The nuisances are *fitted jointly* with the shared parameters, not profiled: each
+Levenberg–Marquardt step solves the full normal equations through their block-arrow
+structure (2 columns per event coupled only to the 3 shared ones; the Schur complement,
+as in bundle adjustment), which costs O(events) and gives the step a profile would give to
+first order, without an inner optimisation per event. The shared parameters' covariance
+is the marginal one (the Schur complement's inverse), so it carries the nuisances'
+uncertainty; it goes through ``fitting._uncertainty.gauss_newton`` for the stderr,
+identifiability and correlations, like ``granfric fit``.
+
+Weights and robustness: residuals are (model − data)/σ_rec with σ_rec the recording's
+noise (1.4826·median|ΔF|/√2 over its samples), then Huber-transformed
+(``fitting._model.huber_residual``) at ``HUBER_C`` times the robust residual scale, so
+impulsive spikes do not pull the fit. The threshold distribution is summarised from the
+fitted F1_i: their mean and standard deviation (with the per-event estimation variance
+subtracted), each with its standard error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import granfric as gf
+from granfric._exact import SolverOptions
+from granfric._random_threshold import _threshold_slip_force
+
+from ._fit import HUBER_C, LM_RTOL
+from ._model import PENALTY, huber_residual
+from ._uncertainty import gauss_newton
+
+#: Shared parameters an event fit may free, in θ order.
+EVENT_PARAM_NAMES = ("alpha", "b", "F0", "n")
+EVENT_PARAM_UNITS = {"alpha": "1/s", "b": "kg/s", "F0": "Mg", "n": ""}
+DEFAULT_EVENT_FREE = ("alpha", "b", "F0")
+#: Each window extends this fraction of the slip duration before the onset and after the
+#: re-stick (stick ramps on both sides pin the alignment and the re-stick force).
+WINDOW_MARGIN = 0.25
+#: Start of α and b when not given: the paper's values in its dimensionless units
+#: (α √(M/k) = 1.32, b/√(M k) = 0.32), so a start suits any rig.
+START_ALPHA_TILDE = 1.32
+START_B_TILDE = 0.32
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """One force recording: t (s, increasing), F = k δx/(M g), and the apparatus."""
+
+    t: np.ndarray
+    F: np.ndarray
+    k: float
+    M: float
+    V: float
+    g: float = 9.81
+    name: str = "recording"
+
+
+def as_recording(obj, g: float = 9.81, name: str | None = None) -> Recording:
+    """A :class:`Recording` from a ``fitting.Curve`` of kind force_series (x = t, y = F),
+    a mapping with keys t, F, k, M, V (g optional), or a Recording."""
+    if isinstance(obj, Recording):
+        return obj
+    if hasattr(obj, "kind") and hasattr(obj, "x"):
+        if obj.kind != "force_series":
+            raise ValueError(f"{obj.file}: an event fit needs a force_series, got {obj.kind}")
+        rec = dict(t=obj.x, F=obj.y, k=obj.k, M=obj.M, V=obj.V, g=g, name=obj.file)
+    elif isinstance(obj, Mapping):
+        missing = [key for key in ("t", "F", "k", "M", "V") if key not in obj]
+        if missing:
+            raise ValueError(f"recording {name or ''}: missing {', '.join(missing)}")
+        rec = dict(t=obj["t"], F=obj["F"], k=obj["k"], M=obj["M"], V=obj["V"])
+        rec.update(g=float(obj.get("g", g)), name=str(obj.get("name", name or "recording")))
+    else:
+        raise TypeError(f"cannot read a recording from {type(obj).__name__}")
+    t = np.asarray(rec["t"], float)
+    F = np.asarray(rec["F"], float)
+    label = rec["name"]
+    if t.ndim != 1 or t.shape != F.shape or t.size < 3:
+        raise ValueError(f"{label}: t and F must be 1-D arrays of one length >= 3")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(F))):
+        raise ValueError(f"{label}: t and F must be finite (found NaN or inf)")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise ValueError(f"{label}: times must increase strictly (t[{i + 1}] <= t[{i}])")
+    for key in ("k", "M", "V", "g"):
+        value = float(rec[key]) if rec[key] is not None else math.nan
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{label}: {key} = {rec[key]!r} is invalid: expected a finite value > 0")
+        rec[key] = value
+    return Recording(t=t, F=F, k=rec["k"], M=rec["M"], V=rec["V"], g=rec["g"], name=label)
+
+
+def _windows_of(events) -> dict:
+    """t_onset, t_restick, F_onset arrays from a list of event dicts or a dict of arrays."""
+    if isinstance(events, Mapping):
+        get = {key: np.asarray(events[key], float) for key in ("t_onset", "t_restick", "F_onset")}
+    else:
+        events = list(events)
+        get = {
+            key: np.array([float(e[key]) for e in events], float)
+            for key in ("t_onset", "t_restick", "F_onset")
+        }
+    return get
+
+
+def noise_scale(F) -> float:
+    """Robust noise sd of a sampled signal: 1.4826 median|ΔF| / √2 (spikes barely move it)."""
+    d = np.diff(np.asarray(F, float))
+    s = 1.4826 * float(np.median(np.abs(d))) / math.sqrt(2.0)
+    floor = 1e-9 * (float(np.ptp(F)) or 1.0)
+    return max(s, floor)
+
+
+class EventProblem:
+    """The slips of one or more recordings as one residual function of θ.
+
+    θ = [log p for the free shared parameters] + [log F1_i, δt_i/t0 for each event].
+
+    Args:
+        recordings: sequence of recordings (see :func:`as_recording`).
+        events: per recording, its events: a list of dicts or a dict of arrays with
+            ``t_onset``, ``t_restick`` (s) and ``F_onset`` (M g), e.g. from the catalogue.
+        free: shared parameters to fit (from alpha, b, F0, n).
+        init: start (and fixed) values of alpha, b, F0, n.
+        g: gravity for recordings that do not state it.
+    """
+
+    def __init__(self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81):
+        recs = [as_recording(r, g=g) for r in recordings]
+        events = list(events)
+        if len(events) != len(recs):
+            raise ValueError(f"got {len(recs)} recordings but {len(events)} event lists")
+        free = tuple(free)
+        bad = [n for n in free if n not in EVENT_PARAM_NAMES]
+        if bad or not free or len(set(free)) != len(free):
+            raise ValueError(
+                f"free parameters must be distinct names from {', '.join(EVENT_PARAM_NAMES)}; "
+                f"got {','.join(free) or 'none'}"
+            )
+        self.recordings, self.free = recs, free
+        self.sigma = np.array([noise_scale(r.F) for r in recs])
+
+        # Windows around each event, padded to one length K.
+        rows, skipped = [], []
+        for ir, (rec, ev) in enumerate(zip(recs, events, strict=True)):
+            w = _windows_of(ev)
+            for j in range(w["t_onset"].size):
+                t_on, t_rs, F_on = w["t_onset"][j], w["t_restick"][j], w["F_onset"][j]
+                if not (np.isfinite(t_on) and np.isfinite(t_rs) and np.isfinite(F_on)):
+                    skipped.append((ir, j, "non-finite onset, re-stick or onset force"))
+                    continue
+                if not t_rs > t_on:
+                    skipped.append((ir, j, "re-stick not after the onset"))
+                    continue
+                margin = WINDOW_MARGIN * (t_rs - t_on)
+                lo, hi = np.searchsorted(rec.t, [t_on - margin, t_rs + margin])
+                if lo == 0 or hi >= rec.t.size or hi - lo < 5:
+                    skipped.append((ir, j, "window outside the recording or under 5 samples"))
+                    continue
+                rows.append((ir, j, lo, hi, t_on, t_rs, F_on))
+        if not rows:
+            raise ValueError("no usable slip event to fit (every window was skipped)")
+        self.skipped = skipped
+        E = len(rows)
+        K = max(hi - lo for _, _, lo, hi, *_ in rows)
+        self.n_events, self.K = E, K
+        self.event_recording = np.array([r[0] for r in rows], int)
+        self.event_index = np.array([r[1] for r in rows], int)
+        self.t_onset0 = np.array([r[4] for r in rows])
+        self.t_restick0 = np.array([r[5] for r in rows])
+        self.F_onset0 = np.array([r[6] for r in rows])
+        self.tau = np.zeros((E, K))
+        self.y = np.zeros((E, K))
+        self.mask = np.zeros((E, K), bool)
+        for e, (ir, _, lo, hi, t_on, _, _) in enumerate(rows):
+            rec, n = recs[ir], hi - lo
+            self.tau[e, :n] = rec.t[lo:hi] - t_on
+            self.tau[e, n:] = self.tau[e, n - 1]  # padding repeats the last time (sorted)
+            self.y[e, :n] = rec.F[lo:hi]
+            self.mask[e, :n] = True
+        self.weight = 1.0 / self.sigma[self.event_recording]
+        app = {key: np.array([getattr(recs[i], key) for i in self.event_recording]) for key in "kMVg"}
+        self.app = app
+        self.t0 = np.sqrt(app["M"] / app["k"])
+        self.n_points = int(self.mask.sum())
+
+        # Start: α, b from the paper's dimensionless values on the first recording's rig,
+        # F0 halfway between the onset and re-stick forces (the slip swings about F0).
+        r0 = recs[int(self.event_recording[0])]
+        t0 = math.sqrt(r0.M / r0.k)
+        start = dict(
+            alpha=START_ALPHA_TILDE / t0,
+            b=START_B_TILDE * math.sqrt(r0.M * r0.k),
+            F0=math.nan,
+            n=2.0,
+        )
+        F_restick_data = np.array(
+            [np.interp(t_rs, recs[ir].t, recs[ir].F) for ir, _, _, _, _, t_rs, _ in rows]
+        )
+        start["F0"] = float(np.median(0.5 * (self.F_onset0 + F_restick_data)))
+        for name, value in (init or {}).items():
+            if name not in EVENT_PARAM_NAMES:
+                raise ValueError(f"unknown parameter {name!r} in init; known: {EVENT_PARAM_NAMES}")
+            value = float(value)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"init {name} = {value!r} is invalid: expected a finite value > 0")
+            start[name] = value
+        self.start = start
+        F1_start = np.maximum(self.F_onset0 - start["F0"], 0.05 * np.abs(start["F0"]) + 1e-6)
+        self.theta0 = np.concatenate(
+            [np.log([start[n] for n in free]), np.stack([np.log(F1_start), np.zeros(E)], 1).ravel()]
+        )
+        self.n_free = len(free)
+        self._build()
+
+    # ------------------------------------------------------------------ model (JAX)
+    def _build(self):
+        """One compiled function (residuals, their Jacobian blocks, model force and slip
+        durations, vmapped over the events): a trial step pays the Jacobian too, cheaper
+        than a second compilation of the model (tens of seconds on 2 cores)."""
+        nf = self.n_free
+        free, start = self.free, self.start
+        opts = SolverOptions(adjoint=diffrax.ForwardMode())
+        app = {key: jnp.asarray(v) for key, v in self.app.items()}
+        t0 = jnp.asarray(self.t0)
+        mask, weight = jnp.asarray(self.mask), jnp.asarray(self.weight)
+
+        def shared_params(g):
+            values = {name: jnp.asarray(start[name]) for name in EVENT_PARAM_NAMES}
+            for j, name in enumerate(free):
+                values[name] = jnp.exp(g[j])
+            return values
+
+        def event_model(ge, k, M, V, grav, t0_e, tau_e):
+            v = shared_params(ge[:nf])
+            p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
+            a = gf.Apparatus(k=k, M=M, V=V, g=grav)
+            F_on = v["F0"] + jnp.exp(ge[nf])
+            return _threshold_slip_force(p, a, F_on, tau_e - ge[nf + 1] * t0_e, opts)
+
+        def evaluate(theta, scale, tau, y):
+            g = theta[:nf]
+            e = theta[nf:].reshape(-1, 2)
+
+            def one(e_i, k, M, V, grav, t0_e, tau_e, y_e, mask_e, w_e):
+                def f(ge):
+                    F, T, status = event_model(ge, k, M, V, grav, t0_e, tau_e)
+                    ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
+                    r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
+                    r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
+                    r = huber_residual(r, scale)
+                    return r, (r, ok, F, T)
+
+                J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
+                return r, J[:, :nf], J[:, nf:], ok, F, T
+
+            return jax.vmap(one)(
+                e, app["k"], app["M"], app["V"], app["g"], t0, tau, y, mask, weight
+            )
+
+        self._evaluate = jax.jit(evaluate)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, theta, scale=math.inf, tau=None):
+        """(r, J_shared, J_event, ok, F_model, slip_duration) as numpy arrays: weighted
+        (Huber-transformed) residuals (E, K), their Jacobian blocks (E, K, nf) and
+        (E, K, 2), per-event success, the model force (E, K) at ``tau`` (default: the
+        data's times since each catalogued onset) and model slip durations (s)."""
+        tau = self.tau if tau is None else np.asarray(tau, float)
+        out = self._evaluate(
+            jnp.asarray(theta), jnp.asarray(float(scale)), jnp.asarray(tau), jnp.asarray(self.y)
+        )
+        return tuple(np.asarray(x) for x in out)
+
+    def residuals(self, theta, scale=math.inf):
+        r, _, _, ok, _, _ = self.evaluate(theta, scale)
+        return r, ok
+
+    def blocks(self, theta, scale=math.inf):
+        r, Jg, Je, ok, _, _ = self.evaluate(theta, scale)
+        return r, Jg, Je, ok
+
+    def model(self, theta, tau_grid=None):
+        """Model force (E, K) at times since each event's catalogued onset (default: the
+        data's) and slip durations (s) per event."""
+        _, _, _, _, F, T = self.evaluate(theta, math.inf, tau_grid)
+        return F, T
+
+    def shared_values(self, theta) -> dict:
+        values = dict(self.start)
+        for j, name in enumerate(self.free):
+            values[name] = float(np.exp(theta[j]))
+        return values
+
+    def event_values(self, theta) -> dict:
+        e = np.asarray(theta[self.n_free :]).reshape(-1, 2)
+        F1_i = np.exp(e[:, 0])
+        return dict(
+            F1_i=F1_i,
+            F_onset=self.shared_values(theta)["F0"] + F1_i,
+            t_onset=self.t_onset0 + e[:, 1] * self.t0,
+        )
+
+
+# ---------------------------------------------------------------------- optimiser
+def _normal_blocks(r, Jg, Je):
+    """Blocks of JᵀJ and Jᵀr for the block-arrow Jacobian (shared | per-event)."""
+    Hgg = np.einsum("ekp,ekq->pq", Jg, Jg)
+    Hge = np.einsum("ekp,ekq->epq", Jg, Je)  # (E, nf, 2)
+    Hee = np.einsum("ekp,ekq->epq", Je, Je)  # (E, 2, 2)
+    gg = np.einsum("ekp,ek->p", Jg, r)
+    ge = np.einsum("ekp,ek->ep", Je, r)
+    return Hgg, Hge, Hee, gg, ge
+
+
+def _schur_solve(Hgg, Hge, Hee, gg, ge, mu, dg, de):
+    """Solve the damped normal equations (H + μ D²) δ = −g by the Schur complement."""
+    A = Hgg + mu * np.diag(dg)
+    B = Hee + mu * de[:, :, None] * np.eye(2)[None]
+    Binv = np.linalg.inv(B)
+    HB = np.einsum("epq,eqr->epr", Hge, Binv)  # Hge B⁻¹
+    S = A - np.einsum("epq,erq->pr", HB, Hge)
+    rhs = -gg + np.einsum("epq,eq->p", HB, ge)
+    dgl = np.linalg.solve(S, rhs)
+    de_ = -np.einsum("epq,eq->ep", Binv, ge + np.einsum("epq,p->eq", Hge, dgl))
+    return dgl, de_
+
+
+def _lm(problem, theta, scale, max_steps, progress):
+    """Levenberg–Marquardt (Marquardt scaling, Nielsen damping) on the block-arrow
+    problem; stopping rules as ``fitting._fit._run_lm``."""
+    nf = problem.n_free
+    theta = np.array(theta, float)
+    r, Jg, Je, ok = problem.blocks(theta, scale)
+    f = 0.5 * float(np.sum(r**2))
+    H = _normal_blocks(r, Jg, Je)
+    dg = np.maximum(np.diag(H[0]), 1e-12)
+    de = np.maximum(np.einsum("epp->ep", H[2]), 1e-12)
+    mu, nu = 1e-3, 2.0
+    converged, steps = False, 0
+    for steps in range(1, max_steps + 1):
+        Hgg, Hge, Hee, gg, ge = H
+        grad = np.concatenate([gg, ge.ravel()])
+        if not np.isfinite(f):
+            break
+        if np.max(np.abs(grad)) <= 1e-8 * (1.0 + f):
+            converged = True
+            break
+        try:
+            dgl, de_ = _schur_solve(Hgg, Hge, Hee, gg, ge, mu, dg, de)
+        except np.linalg.LinAlgError:
+            mu *= nu
+            nu *= 2.0
+            continue
+        delta = np.concatenate([dgl, de_.ravel()])
+        if np.max(np.abs(delta) / (1.0 + np.abs(theta))) <= LM_RTOL:
+            converged = True
+            break
+        trial = theta + delta
+        r_new, _ = problem.residuals(trial, scale)
+        f_new = 0.5 * float(np.sum(r_new**2))
+        Hd_g = Hgg @ dgl + np.einsum("epq,eq->p", Hge, de_)
+        Hd_e = np.einsum("epq,p->eq", Hge, dgl) + np.einsum("epq,eq->ep", Hee, de_)
+        predicted = -(grad @ delta + 0.5 * (dgl @ Hd_g + np.sum(de_ * Hd_e)))
+        rho = (f - f_new) / predicted if predicted > 0 else -1.0
+        if np.isfinite(f_new) and rho > 0:
+            small = (f - f_new) <= LM_RTOL**2 * f
+            theta = trial
+            r, Jg, Je, ok = problem.blocks(theta, scale)
+            f = 0.5 * float(np.sum(r**2))
+            H = _normal_blocks(r, Jg, Je)
+            dg = np.maximum(dg, np.diag(H[0]))
+            de = np.maximum(de, np.einsum("epp->ep", H[2]))
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if small:
+                converged = True
+                break
+        else:
+            mu *= nu
+            nu *= 2.0
+            if mu > 1e16:
+                break
+        if progress is not None:
+            progress.update(f"event fit LM iter {steps:3d}  loss {f:.6g}  damping {mu:.1e}")
+    return theta, converged, steps
+
+
+def _robust_scale(problem, theta):
+    r, _ = problem.residuals(theta)
+    r = r[problem.mask]
+    r = r[np.abs(r) < PENALTY]
+    return float(HUBER_C * 1.4826 * np.median(np.abs(r))) if r.size else 1.0
+
+
+# ---------------------------------------------------------------------- result
+@dataclasses.dataclass
+class EventFitResult:
+    """Outcome of :func:`fit_events` (plain Python values; SI, forces in M g).
+
+    Attributes:
+        params: every shared parameter (fitted and fixed), name -> value.
+        free: names of the fitted shared parameters.
+        stderr, identifiable, correlation: as in :class:`fitting.FitResult`, marginal over
+            the per-event nuisances.
+        threshold: F1_mean, F1_sd (estimation variance removed), their standard errors, and
+            F1_sd_raw (the plain sample sd of the fitted F1_i).
+        n_events: events fitted; skipped: (recording, event, reason) of those left out.
+        events: per fitted event: recording index, event index, F1_i, F_onset, t_onset,
+            slip_duration (model), rms residual (M g).
+        converged: the optimiser's criterion was met, every residual is finite and every
+            event's model slip re-stuck; message says why not.
+        loss, iterations, grad_norm, n_points, curves, uncertainty, settings, theta,
+        elapsed_s: as in :class:`fitting.FitResult`.
+    """
+
+    params: dict
+    free: tuple
+    stderr: dict
+    identifiable: dict
+    correlation: dict
+    threshold: dict
+    n_events: int
+    skipped: list
+    events: list
+    loss: float
+    converged: bool
+    message: str
+    iterations: int
+    grad_norm: float
+    n_points: int
+    curves: list
+    uncertainty: dict
+    settings: dict
+    theta: np.ndarray
+    elapsed_s: float
+
+    def as_json(self) -> dict:
+        """The ``granfric fit --events --json`` object."""
+        return dict(
+            params={name: self.params[name] for name in self.free},
+            stderr=dict(self.stderr),
+            identifiable=dict(self.identifiable),
+            correlation=self.correlation,
+            fixed={k: v for k, v in self.params.items() if k not in self.free},
+            units=dict(EVENT_PARAM_UNITS),
+            threshold=dict(self.threshold),
+            n_events=self.n_events,
+            n_skipped=len(self.skipped),
+            loss=self.loss,
+            converged=self.converged,
+            message=self.message,
+            iterations=self.iterations,
+            grad_norm=self.grad_norm,
+            n_points=self.n_points,
+            s2=self.uncertainty["s2"],
+            curves=self.curves,
+            settings=self.settings,
+            elapsed_s=self.elapsed_s,
+        )
+
+
+class _Progress:
+    def __init__(self, enabled):
+        self.enabled = enabled
+        self._last = 0.0
+
+    def update(self, text, force=False):
+        now = time.monotonic()
+        if self.enabled and (force or now - self._last > 0.5):
+            self._last = now
+            sys.stderr.write("[granfric fit --events] " + text + "\n")
+            sys.stderr.flush()
+
+
+def fit_events(
+    recordings: Sequence,
+    events: Sequence,
+    free: Sequence[str] = DEFAULT_EVENT_FREE,
+    init: Mapping[str, float] | None = None,
+    *,
+    loss: str = "huber",
+    max_steps: int = 100,
+    g: float = 9.81,
+    progress: bool = False,
+    problem: EventProblem | None = None,
+) -> EventFitResult:
+    """Fit α, b, F0 (shared) to the slips of recordings, each slip from its own threshold.
+
+    Args:
+        recordings: force recordings (``fitting.Curve`` of kind force_series, mappings with
+            t, F, k, M, V[, g], or :class:`Recording`).
+        events: per recording, its slip events (list of dicts or dict of arrays) with
+            ``t_onset``, ``t_restick`` (s) and ``F_onset`` (M g), e.g. the catalogue's.
+        free: shared parameters to fit (default α, b, F0; n may be added).
+        init: start values (default: α, b from the paper's dimensionless values on the
+            first recording's rig, F0 from the onset and re-stick forces, n = 2).
+        loss: "huber" (default; spikes) or "l2".
+        max_steps: Levenberg–Marquardt iteration limit per pass.
+        g: gravity for recordings that do not state it, m/s².
+        progress: progress lines on stderr.
+        problem: a prebuilt :class:`EventProblem` (reuses its compiled functions).
+
+    Returns:
+        :class:`EventFitResult`.
+    """
+    t_begin = time.monotonic()
+    if loss not in ("l2", "huber"):
+        raise ValueError(f"loss must be 'l2' or 'huber', got {loss!r}")
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+    if problem is None:
+        problem = EventProblem(recordings, events, free, init, g=g)
+    bar = _Progress(progress)
+    bar.update(f"{problem.n_events} events, {problem.n_points} samples: compiling", force=True)
+    theta = problem.theta0.copy()
+    r0, _ = problem.residuals(theta)
+    if not np.all(np.isfinite(r0)):
+        raise ValueError("the recordings give non-finite residuals at the start (check the data)")
+    scale = math.inf
+    theta, converged, steps = _lm(problem, theta, scale, max_steps, bar)
+    total = steps
+    if loss == "huber":
+        # Second pass at the Huber scale of the first pass's residuals.
+        scale = _robust_scale(problem, theta)
+        theta, converged, steps = _lm(problem, theta, scale, max_steps, bar)
+        total += steps
+
+    r, Jg, Je, ok = problem.blocks(theta, scale)
+    finite = bool(np.all(np.isfinite(r)) and np.all(np.isfinite(Jg)) and np.all(np.isfinite(Je)))
+    Hgg, Hge, Hee, gg, ge = _normal_blocks(
+        np.nan_to_num(r), np.nan_to_num(Jg), np.nan_to_num(Je)
+    )
+    grad_norm = float(np.max(np.abs(np.concatenate([gg, ge.ravel()]))))
+    value = 0.5 * float(np.sum(np.nan_to_num(r, nan=np.inf) ** 2))
+    n_bad = int(np.sum(~ok))
+    messages = []
+    if not finite:
+        messages.append("non-finite residuals or Jacobian at the optimum")
+    if n_bad:
+        messages.append(f"{n_bad} of {problem.n_events} model slips did not re-stick or failed")
+    if not converged:
+        messages.append(f"the optimiser stopped without meeting its criterion ({total} iterations)")
+    converged = converged and finite and n_bad == 0
+
+    # Marginal covariance of the shared parameters: s² S⁻¹, S the Schur complement of JᵀJ.
+    E, nf = problem.n_events, problem.n_free
+    dof = max(problem.n_points - nf - 2 * E, 1)
+    s2 = float(np.sum(np.nan_to_num(r) ** 2)) / dof
+    Hee_inv = np.linalg.pinv(Hee)
+    S = Hgg - np.einsum("epq,eqr,esr->ps", Hge, Hee_inv, Hge)
+    lam, vec = np.linalg.eigh(0.5 * (S + S.T))
+    J_eff = (np.sqrt(np.maximum(lam, 0.0))[:, None] * vec.T) / math.sqrt(max(s2, 1e-300))
+    values = problem.shared_values(theta)
+    unc = gauss_newton(
+        J_eff, np.zeros(nf), problem.free, [values[n] for n in problem.free], nf, sigma_known=True
+    )
+    unc["s2"], unc["dof"] = s2, dof
+
+    ev = problem.event_values(theta)
+    F1_i = ev["F1_i"]
+    # Per-event estimation variance of F1_i (conditional on the shared parameters).
+    var_log = s2 * Hee_inv[:, 0, 0]
+    var_F1 = np.mean(var_log * F1_i**2)
+    sd_raw = float(np.std(F1_i, ddof=1)) if E > 1 else math.nan
+    sd = math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 else math.nan
+    threshold = dict(
+        F1_mean=float(np.mean(F1_i)),
+        F1_sd=sd,
+        F1_mean_stderr=float(sd_raw / math.sqrt(E)) if E > 1 else None,
+        F1_sd_stderr=float(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
+        F1_sd_raw=sd_raw,
+    )
+    if not math.isfinite(sd):
+        threshold["F1_sd"] = None
+
+    F_model, T_model = problem.model(theta)
+    raw = np.where(problem.mask, F_model - problem.y, 0.0)
+    per_event_rms = np.sqrt(np.sum(raw**2, 1) / problem.mask.sum(1))
+    curves = []
+    for i, rec in enumerate(problem.recordings):
+        sel = problem.event_recording == i
+        m = problem.mask[sel]
+        rr = raw[sel][m]
+        curves.append(
+            dict(
+                file=rec.name,
+                kind="force_series",
+                n_events=int(sel.sum()),
+                n=int(m.sum()),
+                rms=float(np.sqrt(np.mean(rr**2))) if rr.size else None,
+                rms_weighted=float(np.sqrt(np.mean((rr / problem.sigma[i]) ** 2))) if rr.size else None,
+                noise_sigma=float(problem.sigma[i]),
+                y_unit="Mg",
+            )
+        )
+    events_out = [
+        dict(
+            recording=int(problem.event_recording[e]),
+            event=int(problem.event_index[e]),
+            F1_i=float(F1_i[e]),
+            F_onset=float(ev["F_onset"][e]),
+            t_onset=float(ev["t_onset"][e]),
+            slip_duration=float(T_model[e]),
+            rms=float(per_event_rms[e]),
+        )
+        for e in range(E)
+    ]
+    settings = dict(
+        loss=loss,
+        huber_scale=None if loss == "l2" else float(scale),
+        init=dict(problem.start),
+        free=list(problem.free),
+        max_steps=max_steps,
+        window_margin=WINDOW_MARGIN,
+    )
+    bar.update(f"done: loss {value:.6g}, converged {converged}", force=True)
+    return EventFitResult(
+        params=values,
+        free=tuple(problem.free),
+        stderr=unc["stderr"],
+        identifiable=unc["identifiable"],
+        correlation=unc["correlation"],
+        threshold=threshold,
+        n_events=E,
+        skipped=[dict(recording=i, event=j, reason=why) for i, j, why in problem.skipped],
+        events=events_out,
+        loss=value if math.isfinite(value) else None,
+        converged=bool(converged),
+        message="; ".join(messages) if messages else "converged",
+        iterations=total,
+        grad_norm=grad_norm,
+        n_points=problem.n_points,
+        curves=curves,
+        uncertainty=unc,
+        settings=settings,
+        theta=theta,
+        elapsed_s=time.monotonic() - t_begin,
+    )
