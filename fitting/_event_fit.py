@@ -38,6 +38,7 @@ subtracted), each with its standard error.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -67,6 +68,8 @@ WINDOW_MARGIN = 0.25
 #: (α √(M/k) = 1.32, b/√(M k) = 0.32), so a start suits any rig.
 START_ALPHA_TILDE = 1.32
 START_B_TILDE = 0.32
+#: |F/(M g)| beyond which a recording is rejected: no friction force is a thousand weights.
+ABSURD_FORCE = 1e3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,6 +109,13 @@ def as_recording(obj, g: float = 9.81, name: str | None = None) -> Recording:
         raise ValueError(f"{label}: t and F must be 1-D arrays of one length >= 3")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(F))):
         raise ValueError(f"{label}: t and F must be finite (found NaN or inf)")
+    big = np.abs(F) > ABSURD_FORCE
+    if np.any(big):
+        i = int(np.argmax(big))
+        raise ValueError(
+            f"{label}: F/(M g) = {F[i]!r} at t = {t[i]!r} s is absurd: expected |F| < "
+            f"{ABSURD_FORCE:g} plate weights"
+        )
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
         raise ValueError(f"{label}: times must increase strictly (t[{i + 1}] <= t[{i}])")
@@ -232,6 +242,11 @@ class EventProblem:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"init {name} = {value!r} is invalid: expected a finite value > 0")
             start[name] = value
+        if not (math.isfinite(start["F0"]) and start["F0"] > 0):
+            raise ValueError(
+                f"the events' onset and re-stick forces give F0 = {start['F0']!r} Mg as a start, "
+                "expected a finite value > 0: check the recording, or pass init F0"
+            )
         self.start = start
         F1_start = np.maximum(self.F_onset0 - start["F0"], 0.05 * np.abs(start["F0"]) + 1e-6)
         self.theta0 = np.concatenate(
@@ -242,50 +257,13 @@ class EventProblem:
 
     # ------------------------------------------------------------------ model (JAX)
     def _build(self):
-        """One compiled function (residuals, their Jacobian blocks, model force and slip
-        durations, vmapped over the events): a trial step pays the Jacobian too, cheaper
-        than a second compilation of the model (tens of seconds on 2 cores)."""
-        nf = self.n_free
-        free, start = self.free, self.start
-        opts = SolverOptions(adjoint=diffrax.ForwardMode())
-        app = {key: jnp.asarray(v) for key, v in self.app.items()}
-        t0 = jnp.asarray(self.t0)
-        mask, weight = jnp.asarray(self.mask), jnp.asarray(self.weight)
-
-        def shared_params(g):
-            values = {name: jnp.asarray(start[name]) for name in EVENT_PARAM_NAMES}
-            for j, name in enumerate(free):
-                values[name] = jnp.exp(g[j])
-            return values
-
-        def event_model(ge, k, M, V, grav, t0_e, tau_e):
-            v = shared_params(ge[:nf])
-            p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
-            a = gf.Apparatus(k=k, M=M, V=V, g=grav)
-            F_on = v["F0"] + jnp.exp(ge[nf])
-            return _threshold_slip_force(p, a, F_on, tau_e - ge[nf + 1] * t0_e, opts)
-
-        def evaluate(theta, scale, tau, y):
-            g = theta[:nf]
-            e = theta[nf:].reshape(-1, 2)
-
-            def one(e_i, k, M, V, grav, t0_e, tau_e, y_e, mask_e, w_e):
-                def f(ge):
-                    F, T, status = event_model(ge, k, M, V, grav, t0_e, tau_e)
-                    ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
-                    r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
-                    r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
-                    r = huber_residual(r, scale)
-                    return r, (r, ok, F, T)
-
-                J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
-                return r, J[:, :nf], J[:, nf:], ok, F, T
-
-            return jax.vmap(one)(
-                e, app["k"], app["M"], app["V"], app["g"], t0, tau, y, mask, weight
-            )
-
-        self._evaluate = jax.jit(evaluate)
+        self._args = dict(
+            tau_mask=jnp.asarray(self.mask),
+            weight=jnp.asarray(self.weight),
+            app={key: jnp.asarray(v) for key, v in self.app.items()},
+            t0=jnp.asarray(self.t0),
+            start=jnp.asarray([self.start[n] for n in EVENT_PARAM_NAMES]),
+        )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, theta, scale=math.inf, tau=None):
@@ -294,8 +272,18 @@ class EventProblem:
         (E, K, 2), per-event success, the model force (E, K) at ``tau`` (default: the
         data's times since each catalogued onset) and model slip durations (s)."""
         tau = self.tau if tau is None else np.asarray(tau, float)
-        out = self._evaluate(
-            jnp.asarray(theta), jnp.asarray(float(scale)), jnp.asarray(tau), jnp.asarray(self.y)
+        a = self._args
+        out = _evaluate(
+            jnp.asarray(theta),
+            jnp.asarray(float(scale)),
+            jnp.asarray(tau),
+            jnp.asarray(self.y),
+            a["tau_mask"],
+            a["weight"],
+            a["app"],
+            a["t0"],
+            a["start"],
+            free=self.free,
         )
         return tuple(np.asarray(x) for x in out)
 
@@ -327,6 +315,46 @@ class EventProblem:
             F_onset=self.shared_values(theta)["F0"] + F1_i,
             t_onset=self.t_onset0 + e[:, 1] * self.t0,
         )
+
+
+@functools.partial(jax.jit, static_argnames=("free",))
+def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
+    """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
+    events, in one compiled function (module level: problems of one shape share it). A
+    trial step pays for the Jacobian too, cheaper than a second compilation of the model
+    (tens of seconds on 2 cores)."""
+    nf = len(free)
+    opts = SolverOptions(adjoint=diffrax.ForwardMode())
+
+    def shared_params(g):
+        values = {name: start[i] for i, name in enumerate(EVENT_PARAM_NAMES)}
+        for j, name in enumerate(free):
+            values[name] = jnp.exp(g[j])
+        return values
+
+    def event_model(ge, k, M, V, grav, t0_e, tau_e):
+        v = shared_params(ge[:nf])
+        p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
+        a = gf.Apparatus(k=k, M=M, V=V, g=grav)
+        F_on = v["F0"] + jnp.exp(ge[nf])
+        return _threshold_slip_force(p, a, F_on, tau_e - ge[nf + 1] * t0_e, opts)
+
+    g = theta[:nf]
+    e = theta[nf:].reshape(-1, 2)
+
+    def one(e_i, k, M, V, grav, t0_e, tau_e, y_e, mask_e, w_e):
+        def f(ge):
+            F, T, status = event_model(ge, k, M, V, grav, t0_e, tau_e)
+            ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
+            r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
+            r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
+            r = huber_residual(r, scale)
+            return r, (r, ok, F, T)
+
+        J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
+        return r, J[:, :nf], J[:, nf:], ok, F, T
+
+    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], t0, tau, y, mask, weight)
 
 
 # ---------------------------------------------------------------------- optimiser
@@ -487,6 +515,12 @@ class EventFitResult:
         )
 
 
+def _number(x):
+    """A finite float, or None (JSON has no NaN or inf)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
 class _Progress:
     def __init__(self, enabled):
         self.enabled = enabled
@@ -586,50 +620,50 @@ def fit_events(
 
     ev = problem.event_values(theta)
     F1_i = ev["F1_i"]
-    # Per-event estimation variance of F1_i (conditional on the shared parameters).
-    var_log = s2 * Hee_inv[:, 0, 0]
-    var_F1 = np.mean(var_log * F1_i**2)
-    sd_raw = float(np.std(F1_i, ddof=1)) if E > 1 else math.nan
-    sd = math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 else math.nan
-    threshold = dict(
-        F1_mean=float(np.mean(F1_i)),
-        F1_sd=sd,
-        F1_mean_stderr=float(sd_raw / math.sqrt(E)) if E > 1 else None,
-        F1_sd_stderr=float(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
-        F1_sd_raw=sd_raw,
-    )
-    if not math.isfinite(sd):
-        threshold["F1_sd"] = None
+    with np.errstate(all="ignore"):
+        # Per-event estimation variance of F1_i (conditional on the shared parameters),
+        # subtracted from the sample variance: what is left is the thresholds' own spread.
+        var_F1 = float(np.mean(s2 * Hee_inv[:, 0, 0] * F1_i**2))
+        sd_raw = float(np.std(F1_i, ddof=1)) if E > 1 else math.nan
+        sd = math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 and math.isfinite(var_F1) else math.nan
+        threshold = dict(
+            F1_mean=_number(np.mean(F1_i)),
+            F1_sd=_number(sd),
+            F1_mean_stderr=_number(sd_raw / math.sqrt(E)) if E > 1 else None,
+            F1_sd_stderr=_number(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
+            F1_sd_raw=_number(sd_raw),
+        )
 
     F_model, T_model = problem.model(theta)
-    raw = np.where(problem.mask, F_model - problem.y, 0.0)
-    per_event_rms = np.sqrt(np.sum(raw**2, 1) / problem.mask.sum(1))
-    curves = []
-    for i, rec in enumerate(problem.recordings):
-        sel = problem.event_recording == i
-        m = problem.mask[sel]
-        rr = raw[sel][m]
-        curves.append(
-            dict(
-                file=rec.name,
-                kind="force_series",
-                n_events=int(sel.sum()),
-                n=int(m.sum()),
-                rms=float(np.sqrt(np.mean(rr**2))) if rr.size else None,
-                rms_weighted=float(np.sqrt(np.mean((rr / problem.sigma[i]) ** 2))) if rr.size else None,
-                noise_sigma=float(problem.sigma[i]),
-                y_unit="Mg",
+    with np.errstate(all="ignore"):  # garbage in gives inf here; reported as None
+        raw = np.where(problem.mask, F_model - problem.y, 0.0)
+        per_event_rms = np.sqrt(np.sum(raw**2, 1) / problem.mask.sum(1))
+        curves = []
+        for i, rec in enumerate(problem.recordings):
+            sel = problem.event_recording == i
+            m = problem.mask[sel]
+            rr = raw[sel][m]
+            curves.append(
+                dict(
+                    file=rec.name,
+                    kind="force_series",
+                    n_events=int(sel.sum()),
+                    n=int(m.sum()),
+                    rms=_number(np.sqrt(np.mean(rr**2))),
+                    rms_weighted=_number(np.sqrt(np.mean((rr / problem.sigma[i]) ** 2))),
+                    noise_sigma=float(problem.sigma[i]),
+                    y_unit="Mg",
+                )
             )
-        )
     events_out = [
         dict(
             recording=int(problem.event_recording[e]),
             event=int(problem.event_index[e]),
-            F1_i=float(F1_i[e]),
-            F_onset=float(ev["F_onset"][e]),
-            t_onset=float(ev["t_onset"][e]),
-            slip_duration=float(T_model[e]),
-            rms=float(per_event_rms[e]),
+            F1_i=_number(F1_i[e]),
+            F_onset=_number(ev["F_onset"][e]),
+            t_onset=_number(ev["t_onset"][e]),
+            slip_duration=_number(T_model[e]) if ok[e] else None,
+            rms=_number(per_event_rms[e]),
         )
         for e in range(E)
     ]
@@ -656,7 +690,7 @@ def fit_events(
         converged=bool(converged),
         message="; ".join(messages) if messages else "converged",
         iterations=total,
-        grad_norm=grad_norm,
+        grad_norm=_number(grad_norm),
         n_points=problem.n_points,
         curves=curves,
         uncertainty=unc,

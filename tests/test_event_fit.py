@@ -1,0 +1,120 @@
+"""Event-conditioned fit (fitting.fit_events) on recordings it did not make.
+
+The recordings come from tests/recordings.py, an independent scipy generator of
+random-threshold stick-slip (no granfric code), with Gaussian noise and impulsive spikes.
+The fit gets each event's window (onset, re-stick, onset force) from the generator's event
+list, as it would from the catalogue, and must recover α, b, F0 and the distribution of the
+thresholds F1_i.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from recordings import synthetic_recording
+
+import fitting
+from fitting._event_fit import _schur_solve
+
+RIG = dict(k=168.0, M=0.0307, V=1e-4)  # the Colas et al. rig at k = 168 N/m
+TRUE = dict(alpha=98.0, b=0.73, F0=0.30, F1=0.12, F1_sd=0.02)
+N_EVENTS = 40
+STDERR_BOUND = {"alpha": 0.03, "b": 0.03, "F0": 0.003}  # relative, 5-7x the measured
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return synthetic_recording(
+        **RIG, **TRUE, n_events=N_EVENTS, noise=1e-3, spike_rate=0.002, spike_size=0.02, seed=7
+    )
+
+
+@pytest.fixture(scope="module")
+def result(recording):
+    rec = dict(t=recording["t"], F=recording["F"], **RIG)
+    return fitting.fit_events([rec], [recording["events"]])
+
+
+def test_recovers_the_friction_law(result):
+    assert result.converged, result.message
+    assert result.n_events == N_EVENTS and not result.skipped
+    for name in ("alpha", "b", "F0"):
+        err = result.stderr[name]
+        assert result.identifiable[name] and err is not None
+        # Measured on this recording (seed 7): errors 0.31, 0.13, 0.31 stderr (α, b, F0);
+        # up to 2.5 stderr on other seeds. stderr 0.6 % (α), 0.6 % (b), 0.04 % (F0).
+        assert abs(result.params[name] - TRUE[name]) < 3 * err, (name, result.params[name], err)
+        assert err < STDERR_BOUND[name] * TRUE[name], (name, err)
+
+
+def test_recovers_the_threshold_distribution(result, recording):
+    th = result.threshold
+    drawn = np.asarray(recording["F1"])
+    # The fitted F1_i against the drawn ones (noise 1e-3 Mg). Measured: max |error| 2.3e-4,
+    # mean 2.6e-5, sd 1.2e-6 Mg.
+    fitted = np.array([e["F1_i"] for e in result.events])
+    assert np.max(np.abs(fitted - drawn)) < 2e-3
+    assert abs(th["F1_mean"] - drawn.mean()) < 2.5e-4
+    assert abs(th["F1_sd"] - drawn.std(ddof=1)) < 1.2e-5
+    # The standard errors are the sampling errors of 40 draws.
+    assert math.isclose(th["F1_mean_stderr"], th["F1_sd_raw"] / math.sqrt(N_EVENTS))
+
+
+def test_json_has_the_documented_keys(result):
+    out = result.as_json()
+    for key in ("params", "stderr", "identifiable", "correlation", "converged", "curves"):
+        assert key in out
+    assert set(out["threshold"]) >= {"F1_mean", "F1_sd"} and out["n_events"] == N_EVENTS
+    json.dumps(out, allow_nan=False)
+    # Residuals at the noise level: the noise sd is 1e-3 Mg, spikes add a little.
+    assert 1e-3 < out["curves"][0]["rms"] < 2e-3
+
+
+def test_garbage_is_never_converged(recording):
+    F = np.where(np.arange(recording["t"].size) % 2, 1e300, -1e300)
+    with pytest.raises(ValueError, match="is absurd"):
+        fitting.fit_events([dict(t=recording["t"], F=F, **RIG)], [recording["events"]])
+    # A drive 1000 times too fast: the model slides steadily, no slip can re-stick.
+    fast = dict(t=recording["t"], F=recording["F"], **{**RIG, "V": 0.1})
+    res = fitting.fit_events([fast], [recording["events"][:N_EVENTS]], max_steps=3)
+    assert not res.converged and "did not re-stick" in res.message
+    json.dumps(res.as_json(), allow_nan=False)
+
+
+def test_bad_recordings_raise_clear_errors(recording):
+    t, F = recording["t"].copy(), recording["F"].copy()
+    F[10] = math.nan
+    with pytest.raises(ValueError, match="finite"):
+        fitting.fit_events([dict(t=t, F=F, **RIG)], [recording["events"]])
+    with pytest.raises(ValueError, match="increase strictly"):
+        fitting.fit_events([dict(t=t[::-1], F=recording["F"], **RIG)], [recording["events"]])
+    with pytest.raises(ValueError, match="V = -1"):
+        fitting.fit_events([dict(t=t, F=recording["F"], **{**RIG, "V": -1})], [[]])
+    with pytest.raises(ValueError, match="no usable slip event"):
+        fitting.fit_events([dict(t=t, F=recording["F"], **RIG)], [[]])
+
+
+def test_schur_step_equals_the_dense_solve():
+    rng = np.random.default_rng(0)
+    E, nf, K = 7, 3, 11
+    Jg, Je, r = rng.normal(size=(E, K, nf)), rng.normal(size=(E, K, 2)), rng.normal(size=(E, K))
+    mu = 0.1
+    # Dense Jacobian of the block-arrow problem: shared columns, then 2 per event.
+    J = np.zeros((E * K, nf + 2 * E))
+    for e in range(E):
+        J[e * K : (e + 1) * K, :nf] = Jg[e]
+        J[e * K : (e + 1) * K, nf + 2 * e : nf + 2 * e + 2] = Je[e]
+    H = J.T @ J
+    d = np.diag(H)
+    want = np.linalg.solve(H + mu * np.diag(d), -J.T @ r.ravel())
+    Hgg = np.einsum("ekp,ekq->pq", Jg, Jg)
+    Hge = np.einsum("ekp,ekq->epq", Jg, Je)
+    Hee = np.einsum("ekp,ekq->epq", Je, Je)
+    dg, de = _schur_solve(
+        Hgg, Hge, Hee, np.einsum("ekp,ek->p", Jg, r), np.einsum("ekp,ek->ep", Je, r),
+        mu, d[:nf], d[nf:].reshape(E, 2),
+    )
+    np.testing.assert_allclose(np.concatenate([dg, de.ravel()]), want, rtol=1e-10, atol=1e-12)
