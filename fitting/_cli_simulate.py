@@ -31,6 +31,9 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", default=None, help="write the trajectory as CSV (t,x,v,dx,F)")
     p.add_argument("--force", action="store_true", help="overwrite --out if it exists")
+    from ._simulate_events import add_event_flags
+
+    add_event_flags(p)
     p.set_defaults(run=run)
 
 
@@ -65,7 +68,12 @@ def run(args) -> int:
     if obs["status"] != "ok":
         print(f"granfric simulate: warning: status {obs['status']}", flush=True)
 
-    if args.out:
+    events = None
+    if args.n_events is not None:  # random thresholds: --out is the force recording
+        from ._simulate_events import run_events
+
+        events = run_events(args, params, apparatus)
+    elif args.out:
         from ._io import OutputExistsError, atomic_write_text
 
         ts = np.linspace(0.0, t_end, args.samples)
@@ -92,11 +100,18 @@ def run(args) -> int:
         "method": args.method,
         "t_end": t_end,
     }
+    if events is not None:
+        inputs.update(F1_sd=args.F1_sd, n_events=args.n_events, seed=args.seed, fs=args.fs)
+        inputs.update(noise=args.noise)
+        written = {key: events.pop(key) for key in ("out", "samples") if key in events}
     if args.json:
         out = {key: obs[key] for key in OBSERVABLE_KEYS}
         out.update(stick_duration=obs["stick_duration"], status=obs["status"], inputs=inputs)
         if args.out:
             out["out"] = str(args.out)
+        if events is not None:
+            out["events"] = events
+            out.update(written)
         print_json(out)
         return 0
 
@@ -120,6 +135,10 @@ def run(args) -> int:
     print(f"  peak velocity   {fmt('v_max', 1e3, 'mm/s')}")
     print(f"  slip duration   {fmt('slip_duration', 1e3, 'ms')}")
     print(f"  stick duration  {fmt('stick_duration', 1e3, 'ms')}")
-    if args.out:
+    if events is not None:
+        from ._simulate_events import print_events
+
+        print_events({**events, **written})
+    elif args.out:
         print(f"  trajectory      {args.out} ({args.samples} rows, t in [0, {t_end:.4g}] s)")
     return 0

@@ -171,3 +171,29 @@ def test_drop_gradient_matches_central_differences():
     fd_a = (total_drop(146.99 + h_a, 0.2) - total_drop(146.99 - h_a, 0.2)) / (2 * h_a)
     fd_f = (total_drop(146.99, 0.2 + h_f) - total_drop(146.99, 0.2 - h_f)) / (2 * h_f)
     assert_close_pairs({"d/dalpha": (g[0], fd_a), "d/dF1_i": (g[1], fd_f)}, rtol=1e-5)
+
+
+def test_cli_simulate_events_and_recording(tmp_path, capsys, fig2_events):
+    import json
+
+    import fitting
+    from fitting.cli import main
+
+    p, a, ev = fig2_events
+    argv = ["simulate", "--k", "134.7", "--M", "0.0109", "--V", "113.33e-6", "--F1-sd", "0.04"]
+    argv += ["--n-events", str(N_EVENTS), "--seed", "3", "--fs", "2000", "--json"]
+    assert main(argv + ["--out", str(tmp_path / "rec.csv")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    keys = {"n", "drop_mean", "drop_sd", "recurrence_mean", "recurrence_sd"}
+    assert set(out["events"]) == keys | {"slip_duration_mean", "v_peak_mean"}
+    want = ev.summary()  # the same seed gives the same thresholds
+    assert_close_pairs({k: (out["events"][k], want[k]) for k in keys}, rtol=1e-12)
+    # The recording loads as a force_series dataset, sample for sample the model's.
+    ds = fitting.load_dataset(tmp_path)
+    (curve,) = ds.curves
+    assert curve.kind == "force_series" and (curve.k, curve.M, curve.V) == (134.7, 0.0109, 113.33e-6)
+    t, F = gf.sample_recording(p, a, ev, 2000.0)
+    assert_close_pairs({"t": (curve.x, t), "F": (curve.y, F)}, rtol=1e-9, atol=1e-12)
+    # A second run does not overwrite the recording without --force.
+    assert main(argv + ["--out", str(tmp_path / "rec.csv")]) == 2
+    assert "exists" in capsys.readouterr().err
