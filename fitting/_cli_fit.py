@@ -25,7 +25,15 @@ def add_parser(sub) -> None:
     p.add_argument("--init", default="", help="start values, e.g. alpha=120,b=0.3 (SI / Mg)")
     p.add_argument("--method", choices=("exact", "smooth"), default="exact")
     p.add_argument("--optimizer", choices=("lm", "optimistix-lm", "adam-lbfgs"), default="lm")
-    p.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    p.add_argument(
+        "--loss", choices=("l2", "huber"), default=None, help="default l2 (huber with --events)"
+    )
+    p.add_argument(
+        "--events",
+        action="store_true",
+        help="event-conditioned fit of force/deflection recordings: alpha, b, F0 shared, each "
+        "catalogued slip from its own threshold (fitting.fit_events)",
+    )
     p.add_argument("--starts", type=int, default=1, help="number of starts (best kept)")
     p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations")
     p.add_argument("--max-steps", type=int, default=200, help="iterations per optimiser run")
@@ -82,6 +90,11 @@ def _parse_init(text):
 def run(args) -> int:
     from pathlib import Path
 
+    if args.events:
+        from ._event_fit import run_cli
+
+        return run_cli(args, _PROG)
+    args.loss = args.loss or "l2"
     free = _parse_free(args.free)
     init = _parse_init(args.init)
     if args.starts < 1:

@@ -698,3 +698,213 @@ def fit_events(
         theta=theta,
         elapsed_s=time.monotonic() - t_begin,
     )
+
+
+# ---------------------------------------------------------------------- datasets, figures
+def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
+    """Recordings and catalogued events of every force or deflection series of a dataset.
+
+    Each series is catalogued by :func:`fitting.catalogue_events`; events whose quality is
+    not ``quality`` ("ok": the onset and re-stick were found on real stick ramps) are left
+    out (pass ``quality=None`` to keep every complete event).
+
+    Returns:
+        (recordings, events, catalogues): lists, one entry per series with events.
+    """
+    from ._recordings._catalogue import catalogue_events
+
+    recordings, events, catalogues = [], [], []
+    for curve in dataset.curves:
+        if curve.kind not in ("force_series", "deflection_series"):
+            continue
+        cat = catalogue_events(curve, g=dataset.g)
+        if progress:
+            sys.stderr.write(f"[granfric fit --events] {curve.file}: {len(cat)} events\n")
+        ev = cat.events
+        keep = np.ones(len(cat), bool)
+        if quality is not None:
+            keep = np.asarray(ev["quality"]) == quality
+        if not keep.any():
+            continue
+        F = curve.y if curve.kind == "force_series" else curve.k * curve.y / (curve.M * dataset.g)
+        recordings.append(
+            Recording(t=curve.x, F=F, k=curve.k, M=curve.M, V=curve.V, g=dataset.g, name=curve.file)
+        )
+        events.append({key: np.asarray(ev[key])[keep] for key in ("t_onset", "t_restick", "F_onset")})
+        catalogues.append(cat)
+    if not recordings:
+        raise ValueError(
+            "no slip event to fit: the dataset has no force_series or deflection_series with "
+            f"catalogued events of quality {quality!r}"
+        )
+    return recordings, events, catalogues
+
+
+def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int = 6) -> bytes:
+    """PNG bytes: recorded against model slips for a sample of events, and the
+    distribution of the weighted residuals (model − data)/σ_noise."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    E, K = problem.n_events, problem.K
+    lo, hi = problem.tau[:, 0], np.max(np.where(problem.mask, problem.tau, -np.inf), axis=1)
+    grid = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, K)[None, :]
+    F_grid, _ = problem.model(result.theta, grid)
+    F_data, _ = problem.model(result.theta)
+    picks = np.unique(np.linspace(0, E - 1, min(n_sample, E)).round().astype(int))
+    fig = plt.figure(figsize=(12, 5.5))
+    gs = fig.add_gridspec(2, 4)
+    for n, e in enumerate(picks[:6]):
+        ax = fig.add_subplot(gs[n // 3, n % 3])
+        m = problem.mask[e]
+        ax.plot(problem.tau[e, m] * 1e3, problem.y[e, m], ".", ms=2.5, color="0.35", label="recorded")
+        ax.plot(grid[e] * 1e3, F_grid[e], "-", lw=1.2, color="C3", label="model")
+        rec = problem.recordings[int(problem.event_recording[e])]
+        ax.set_title(f"{rec.name} event {int(problem.event_index[e])}", fontsize=8)
+        ax.set_xlabel("time since catalogued onset (ms)", fontsize=8)
+        ax.set_ylabel("spring force k δx / (M g)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if n == 0:
+            ax.legend(fontsize=7)
+    ax = fig.add_subplot(gs[:, 3])
+    with np.errstate(all="ignore"):
+        r = ((F_data - problem.y) * problem.weight[:, None])[problem.mask]
+    r = r[np.isfinite(r)]
+    edges = np.linspace(-6, 6, 61)
+    ax.hist(np.clip(r, -6, 6), bins=edges, density=True, color="0.6", label="residuals (clipped ±6)")
+    x = np.linspace(-6, 6, 200)
+    ax.plot(x, np.exp(-0.5 * x**2) / math.sqrt(2 * math.pi), "C0-", lw=1, label="unit normal")
+    ax.set_yscale("log")
+    ax.set_ylim(1e-5, 1)
+    ax.set_xlabel("(model − recorded) / noise sd", fontsize=8)
+    ax.set_ylabel("probability density", fontsize=8)
+    ax.set_title(f"{E} events, {r.size} samples", fontsize=8)
+    ax.legend(fontsize=7)
+    p = result.params
+    fig.suptitle(
+        f"event fit: α = {p['alpha']:.4g} 1/s, b = {p['b']:.4g} kg/s, F0 = {p['F0']:.4g}; "
+        f"F1_i mean {result.threshold['F1_mean']:.3g}, sd {result.threshold['F1_sd'] or 0:.3g} (M g)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_event_report(out_dir, problem, result, dataset_path, *, force=False):
+    """report.json, provenance.json and event_fit.png in ``out_dir`` (refuses a non-empty
+    directory unless ``force``)."""
+    import datetime
+    import json
+    from pathlib import Path
+
+    from ._dataset import dataset_hash
+    from ._io import atomic_write_bytes, atomic_write_text
+
+    out = Path(out_dir)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        raise FileExistsError(f"{out} exists and is not empty; pass --force to overwrite it")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out / "event_fit.png", plot_event_fit(problem, result), force=True)
+    report = result.as_json()
+    report["plots"] = ["event_fit.png"]
+    report["events"] = result.events
+    report["skipped"] = result.skipped
+    text = json.dumps(report, indent=2, allow_nan=False) + "\n"
+    atomic_write_text(out / "report.json", text, force=True)
+    provenance = dict(
+        dataset=str(dataset_path),
+        dataset_hash=dataset_hash(dataset_path),
+        granfric_version=gf.__version__,
+        settings=result.settings,
+        time=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        elapsed_s=result.elapsed_s,
+    )
+    atomic_write_text(out / "provenance.json", json.dumps(provenance, indent=2) + "\n", force=True)
+    return out
+
+
+def table(result: EventFitResult) -> str:
+    """Readable summary of an event fit."""
+    lines = [
+        f"granfric fit --events: {result.n_events} events, {result.n_points} samples, "
+        f"loss {result.settings['loss']}",
+        f"  {'param':<6} {'value':>12}   {'stderr':>10}  unit",
+    ]
+    for name in result.free:
+        err = result.stderr[name]
+        err_txt = f"± {err:.3g}" if err is not None else "not identifiable"
+        lines.append(
+            f"  {name:<6} {result.params[name]:>12.6g}   {err_txt:>10}  {EVENT_PARAM_UNITS[name]}"
+        )
+    th = result.threshold
+
+    def f(x):
+        return "n/a" if x is None else f"{x:.4g}"
+
+    lines.append(
+        f"  threshold F1_i: mean {f(th['F1_mean'])} ± {f(th['F1_mean_stderr'])}, "
+        f"sd {f(th['F1_sd'])} ± {f(th['F1_sd_stderr'])} (M g)"
+    )
+    lines.append(f"  converged {result.converged} ({result.message}), {result.iterations} iterations")
+    for c in result.curves:
+        lines.append(
+            f"    {c['file']:<28} {c['n_events']:>4} events  rms {f(c['rms'])} Mg "
+            f"(noise {c['noise_sigma']:.3g})"
+        )
+    return "\n".join(lines)
+
+
+def run_cli(args, prog: str = "granfric fit") -> int:
+    """``granfric fit DATASET --events``: catalogue, fit, print and write the report."""
+    from pathlib import Path
+
+    from ._dataset import DatasetError, load_dataset
+    from .cli import UsageError, print_json
+
+    names = [t.strip() for t in args.free.split(",") if t.strip()]
+    if args.free == "alpha,b,F0,F1":  # the plain fit's default: F1 is per event here
+        names = list(DEFAULT_EVENT_FREE)
+    bad = [n for n in names if n not in EVENT_PARAM_NAMES]
+    if bad or not names or len(set(names)) != len(names):
+        raise UsageError(
+            f"{prog}: error: --free {args.free!r} with --events: expected distinct names from "
+            f"{','.join(EVENT_PARAM_NAMES)} (F1 is per event; its spread is reported)"
+        )
+    init = {}
+    for item in (t.strip() for t in args.init.split(",") if t.strip()):
+        name, _, value = item.partition("=")
+        try:
+            init[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"{prog}: error: --init {item!r}: expected name=number") from None
+    out = Path(args.out) if args.out else None
+    if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not args.force:
+            raise UsageError(f"{prog}: error: {out} exists and is not empty; pass --force to overwrite it")
+    try:
+        dataset = load_dataset(args.dataset)
+        recs, evs, _ = dataset_recordings(dataset, progress=not args.quiet)
+        problem = EventProblem(recs, evs, names, init, g=dataset.g)
+    except (DatasetError, ValueError) as exc:
+        raise UsageError(f"{prog}: error: {str(exc).splitlines()[0]}") from None
+    loss = args.loss or "huber"
+    result = fit_events(
+        recs, evs, names, init, loss=loss, max_steps=args.max_steps, progress=not args.quiet,
+        problem=problem,
+    )
+    if out is not None:
+        write_event_report(out, problem, result, args.dataset, force=args.force)
+    if args.json:
+        print_json(result.as_json())
+    else:
+        print(table(result))
+        if out is not None:
+            print(f"  report written to {out}")
+    return 0
