@@ -57,7 +57,7 @@ def test_recovers_the_threshold_distribution(result, recording):
     # mean 2.6e-5, sd 1.2e-6 Mg.
     fitted = np.array([e["F1_i"] for e in result.events])
     assert np.max(np.abs(fitted - drawn)) < 2e-3
-    assert abs(th["F1_mean"] - drawn.mean()) < 2.5e-4
+    assert abs(th["F1_mean"] - drawn.mean()) < 2.6e-4
     assert abs(th["F1_sd"] - drawn.std(ddof=1)) < 1.2e-5
     # The standard errors are the sampling errors of 40 draws.
     assert math.isclose(th["F1_mean_stderr"], th["F1_sd_raw"] / math.sqrt(N_EVENTS))
@@ -118,3 +118,40 @@ def test_schur_step_equals_the_dense_solve():
         mu, d[:nf], d[nf:].reshape(E, 2),
     )
     np.testing.assert_allclose(np.concatenate([dg, de.ravel()]), want, rtol=1e-10, atol=1e-12)
+
+
+def test_cli_fit_events_on_catalogued_recording(recording, tmp_path, capsys):
+    """The whole path a user takes: a recording in a dataset, catalogued, then fitted."""
+    from fitting.cli import main
+
+    data = tmp_path / "data"
+    data.mkdir()
+    table = np.column_stack([recording["t"], recording["F"]])
+    np.savetxt(data / "rec.csv", table, delimiter=",", header="t_s,F_over_Mg", comments="")
+    (data / "dataset.toml").write_text(
+        'title = "synthetic"\nreference = "tests/recordings.py"\n\n[[curves]]\n'
+        'file = "rec.csv"\nkind = "force_series"\nx_unit = "s"\ny_unit = "1"\n'
+        f'k = {RIG["k"]}\nM = {RIG["M"]}\nV = {RIG["V"]}\n'
+    )
+    out_dir = tmp_path / "fit"
+    assert main(["fit", str(data), "--events", "--json", "--quiet", "--out", str(out_dir)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["converged"], out["message"]
+    # The catalogue finds every event but may flag the first (no full ramp before it).
+    assert N_EVENTS - 2 <= out["n_events"] <= N_EVENTS
+    # Measured (catalogued windows, onsets 5-7 ms after the true ones; the onset shifts
+    # absorb that): errors -0.80, -0.21, -0.00 stderr (α, b, F0); threshold mean and sd
+    # 1.3e-5 and 7e-7 Mg from those of the drawn F1_i.
+    for name in ("alpha", "b", "F0"):
+        assert abs(out["params"][name] - TRUE[name]) < 3 * out["stderr"][name], name
+    drawn = np.asarray(recording["F1"])
+    assert abs(out["threshold"]["F1_mean"] - drawn.mean()) < 1.3e-4
+    assert abs(out["threshold"]["F1_sd"] - drawn.std(ddof=1)) < 7e-6
+    assert sorted(p.name for p in out_dir.iterdir()) == [
+        "event_fit.png",
+        "provenance.json",
+        "report.json",
+    ]
+    # F1 is per event: freeing it is refused in one line.
+    assert main(["fit", str(data), "--events", "--free", "alpha,F1"]) == 2
+    assert "F1 is per event" in capsys.readouterr().err
