@@ -120,10 +120,15 @@ def test_schur_step_equals_the_dense_solve():
     np.testing.assert_allclose(np.concatenate([dg, de.ravel()]), want, rtol=1e-10, atol=1e-12)
 
 
-def test_cli_fit_events_on_catalogued_recording(recording, tmp_path, capsys):
-    """The whole path a user takes: a recording in a dataset, catalogued, then fitted."""
+def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):
+    """The whole path a user takes: a recording in a dataset, catalogued, then fitted; here
+    with a little creep before each slip (5 % of V at the onset), which the model lacks."""
     from fitting.cli import main
 
+    recording = synthetic_recording(
+        **RIG, **TRUE, n_events=N_EVENTS, noise=1e-3, spike_rate=0.002, spike_size=0.02,
+        creep=0.05, seed=7,
+    )
     data = tmp_path / "data"
     data.mkdir()
     table = np.column_stack([recording["t"], recording["F"]])
@@ -139,14 +144,15 @@ def test_cli_fit_events_on_catalogued_recording(recording, tmp_path, capsys):
     assert out["converged"], out["message"]
     # The catalogue finds every event but may flag the first (no full ramp before it).
     assert N_EVENTS - 2 <= out["n_events"] <= N_EVENTS
-    # Measured (catalogued windows, onsets 5-7 ms after the true ones; the onset shifts
-    # absorb that): errors -0.80, -0.21, -0.00 stderr (α, b, F0); threshold mean and sd
-    # 1.3e-5 and 7e-7 Mg from those of the drawn F1_i.
+    # Measured (catalogued windows, whose onsets come 5-7 ms after the true ones; the onset
+    # shifts absorb that): errors +1.52, +1.27, -0.97 stderr (α, b, F0); threshold mean and
+    # sd 1.1e-4 and -2.6e-5 Mg off those of the drawn F1_i. (Without creep: -0.80, -0.21,
+    # -0.00 stderr; 1.3e-5 and 7e-7 Mg.)
     for name in ("alpha", "b", "F0"):
         assert abs(out["params"][name] - TRUE[name]) < 3 * out["stderr"][name], name
     drawn = np.asarray(recording["F1"])
-    assert abs(out["threshold"]["F1_mean"] - drawn.mean()) < 1.3e-4
-    assert abs(out["threshold"]["F1_sd"] - drawn.std(ddof=1)) < 7e-6
+    assert abs(out["threshold"]["F1_mean"] - drawn.mean()) < 1e-3
+    assert abs(out["threshold"]["F1_sd"] - drawn.std(ddof=1)) < 2.5e-4
     assert sorted(p.name for p in out_dir.iterdir()) == [
         "event_fit.png",
         "provenance.json",
