@@ -36,15 +36,30 @@ def make_dataset(directory: Path, n_events: int) -> np.ndarray:
     drawn = []
     for i, V in enumerate(SPEEDS):
         rec = synthetic_recording(
-            **RIG, V=V, **TRUE, n_events=n_events // len(SPEEDS), noise=1e-3,
-            spike_rate=0.002, spike_size=0.02, seed=10 + i,
+            **RIG,
+            V=V,
+            **TRUE,
+            n_events=n_events // len(SPEEDS),
+            noise=1e-3,
+            spike_rate=0.002,
+            spike_size=0.02,
+            seed=10 + i,
         )
         name = f"rec_V{V * 1e6:.0f}um.csv"
         table = np.column_stack([rec["t"], rec["F"]])
-        np.savetxt(directory / name, table, delimiter=",", header="t_s,F_over_Mg", comments="", fmt="%.8e")
+        np.savetxt(
+            directory / name, table, delimiter=",", header="t_s,F_over_Mg", comments="", fmt="%.8e"
+        )
         lines += [
-            "[[curves]]", f'file = "{name}"', 'kind = "force_series"', 'x_unit = "s"',
-            'y_unit = "1"', f"k = {RIG['k']}", f"M = {RIG['M']}", f"V = {V}", "",
+            "[[curves]]",
+            f'file = "{name}"',
+            'kind = "force_series"',
+            'x_unit = "s"',
+            'y_unit = "1"',
+            f"k = {RIG['k']}",
+            f"M = {RIG['M']}",
+            f"V = {V}",
+            "",
         ]
         drawn.append(rec["F1"])
     (directory / "dataset.toml").write_text("\n".join(lines))
@@ -68,16 +83,22 @@ def main():
         proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
         elapsed = time.perf_counter() - t
     out = json.loads(proc.stdout)
-    print(f"whole process: {elapsed:.1f} s for {out['n_events']} events "
-          f"({out['n_points']} samples), requirement <= 120 s: {'PASS' if elapsed <= 120 else 'FAIL'}")
+    print(
+        f"whole process: {elapsed:.1f} s for {out['n_events']} events "
+        f"({out['n_points']} samples), requirement <= 120 s: {'PASS' if elapsed <= 120 else 'FAIL'}"
+    )
     print(f"converged {out['converged']} ({out['message']}), {out['iterations']} iterations")
     for name in ("alpha", "b", "F0"):
         err = out["stderr"][name]
-        print(f"  {name:<5} {out['params'][name]:.6g} ± {err:.3g}  (true {TRUE[name]:g}; "
-              f"{(out['params'][name] - TRUE[name]) / err:+.2f} stderr)")
+        print(
+            f"  {name:<5} {out['params'][name]:.6g} ± {err:.3g}  (true {TRUE[name]:g}; "
+            f"{(out['params'][name] - TRUE[name]) / err:+.2f} stderr)"
+        )
     th = out["threshold"]
-    print(f"  F1_i mean {th['F1_mean']:.5f} ± {th['F1_mean_stderr']:.5f} (drawn {drawn.mean():.5f}), "
-          f"sd {th['F1_sd']:.5f} ± {th['F1_sd_stderr']:.5f} (drawn {drawn.std(ddof=1):.5f})")
+    print(
+        f"  F1_i mean {th['F1_mean']:.5f} ± {th['F1_mean_stderr']:.5f} (drawn {drawn.mean():.5f}), "
+        f"sd {th['F1_sd']:.5f} ± {th['F1_sd_stderr']:.5f} (drawn {drawn.std(ddof=1):.5f})"
+    )
     print(f"load average at end: {os.getloadavg()}")
 
 

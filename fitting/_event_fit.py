@@ -122,7 +122,9 @@ def as_recording(obj, g: float = 9.81, name: str | None = None) -> Recording:
     for key in ("k", "M", "V", "g"):
         value = float(rec[key]) if rec[key] is not None else math.nan
         if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{label}: {key} = {rec[key]!r} is invalid: expected a finite value > 0")
+            raise ValueError(
+                f"{label}: {key} = {rec[key]!r} is invalid: expected a finite value > 0"
+            )
         rec[key] = value
     return Recording(t=t, F=F, k=rec["k"], M=rec["M"], V=rec["V"], g=rec["g"], name=label)
 
@@ -216,7 +218,9 @@ class EventProblem:
             self.y[e, :n] = rec.F[lo:hi]
             self.mask[e, :n] = True
         self.weight = 1.0 / self.sigma[self.event_recording]
-        app = {key: np.array([getattr(recs[i], key) for i in self.event_recording]) for key in "kMVg"}
+        app = {
+            key: np.array([getattr(recs[i], key) for i in self.event_recording]) for key in "kMVg"
+        }
         self.app = app
         self.t0 = np.sqrt(app["M"] / app["k"])
         self.n_points = int(self.mask.sum())
@@ -384,7 +388,6 @@ def _schur_solve(Hgg, Hge, Hee, gg, ge, mu, dg, de):
 def _lm(problem, theta, scale, max_steps, progress):
     """Levenberg–Marquardt (Marquardt scaling, Nielsen damping) on the block-arrow
     problem; stopping rules as ``fitting._fit._run_lm``."""
-    nf = problem.n_free
     theta = np.array(theta, float)
     r, Jg, Je, ok = problem.blocks(theta, scale)
     f = 0.5 * float(np.sum(r**2))
@@ -589,9 +592,7 @@ def fit_events(
 
     r, Jg, Je, ok = problem.blocks(theta, scale)
     finite = bool(np.all(np.isfinite(r)) and np.all(np.isfinite(Jg)) and np.all(np.isfinite(Je)))
-    Hgg, Hge, Hee, gg, ge = _normal_blocks(
-        np.nan_to_num(r), np.nan_to_num(Jg), np.nan_to_num(Je)
-    )
+    Hgg, Hge, Hee, gg, ge = _normal_blocks(np.nan_to_num(r), np.nan_to_num(Jg), np.nan_to_num(Je))
     grad_norm = float(np.max(np.abs(np.concatenate([gg, ge.ravel()]))))
     value = 0.5 * float(np.sum(np.nan_to_num(r, nan=np.inf) ** 2))
     n_bad = int(np.sum(~ok))
@@ -625,7 +626,9 @@ def fit_events(
         # subtracted from the sample variance: what is left is the thresholds' own spread.
         var_F1 = float(np.mean(s2 * Hee_inv[:, 0, 0] * F1_i**2))
         sd_raw = float(np.std(F1_i, ddof=1)) if E > 1 else math.nan
-        sd = math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 and math.isfinite(var_F1) else math.nan
+        sd = (
+            math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 and math.isfinite(var_F1) else math.nan
+        )
         threshold = dict(
             F1_mean=_number(np.mean(F1_i)),
             F1_sd=_number(sd),
@@ -730,7 +733,9 @@ def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
         recordings.append(
             Recording(t=curve.x, F=F, k=curve.k, M=curve.M, V=curve.V, g=dataset.g, name=curve.file)
         )
-        events.append({key: np.asarray(ev[key])[keep] for key in ("t_onset", "t_restick", "F_onset")})
+        events.append(
+            {key: np.asarray(ev[key])[keep] for key in ("t_onset", "t_restick", "F_onset")}
+        )
         catalogues.append(cat)
     if not recordings:
         raise ValueError(
@@ -759,7 +764,9 @@ def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int 
     for n, e in enumerate(picks[:6]):
         ax = fig.add_subplot(gs[n // 3, n % 3])
         m = problem.mask[e]
-        ax.plot(problem.tau[e, m] * 1e3, problem.y[e, m], ".", ms=2.5, color="0.35", label="recorded")
+        ax.plot(
+            problem.tau[e, m] * 1e3, problem.y[e, m], ".", ms=2.5, color="0.35", label="recorded"
+        )
         ax.plot(grid[e] * 1e3, F_grid[e], "-", lw=1.2, color="C3", label="model")
         rec = problem.recordings[int(problem.event_recording[e])]
         ax.set_title(f"{rec.name} event {int(problem.event_index[e])}", fontsize=8)
@@ -773,7 +780,9 @@ def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int 
         r = ((F_data - problem.y) * problem.weight[:, None])[problem.mask]
     r = r[np.isfinite(r)]
     edges = np.linspace(-6, 6, 61)
-    ax.hist(np.clip(r, -6, 6), bins=edges, density=True, color="0.6", label="residuals (clipped ±6)")
+    ax.hist(
+        np.clip(r, -6, 6), bins=edges, density=True, color="0.6", label="residuals (clipped ±6)"
+    )
     x = np.linspace(-6, 6, 200)
     ax.plot(x, np.exp(-0.5 * x**2) / math.sqrt(2 * math.pi), "C0-", lw=1, label="unit normal")
     ax.set_yscale("log")
@@ -782,10 +791,10 @@ def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int 
     ax.set_ylabel("probability density", fontsize=8)
     ax.set_title(f"{E} events, {r.size} samples", fontsize=8)
     ax.legend(fontsize=7)
-    p = result.params
+    p, th = result.params, result.threshold
     fig.suptitle(
         f"event fit: α = {p['alpha']:.4g} 1/s, b = {p['b']:.4g} kg/s, F0 = {p['F0']:.4g}; "
-        f"F1_i mean {result.threshold['F1_mean']:.3g}, sd {result.threshold['F1_sd'] or 0:.3g} (M g)",
+        f"F1_i mean {th['F1_mean'] or 0:.3g}, sd {th['F1_sd'] or 0:.3g} (M g)",
         fontsize=9,
     )
     fig.tight_layout()
@@ -852,7 +861,9 @@ def table(result: EventFitResult) -> str:
         f"  threshold F1_i: mean {f(th['F1_mean'])} ± {f(th['F1_mean_stderr'])}, "
         f"sd {f(th['F1_sd'])} ± {f(th['F1_sd_stderr'])} (M g)"
     )
-    lines.append(f"  converged {result.converged} ({result.message}), {result.iterations} iterations")
+    lines.append(
+        f"  converged {result.converged} ({result.message}), {result.iterations} iterations"
+    )
     for c in result.curves:
         lines.append(
             f"    {c['file']:<28} {c['n_events']:>4} events  rms {f(c['rms'])} Mg "
@@ -887,7 +898,9 @@ def run_cli(args, prog: str = "granfric fit") -> int:
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
         if not args.force:
-            raise UsageError(f"{prog}: error: {out} exists and is not empty; pass --force to overwrite it")
+            raise UsageError(
+                f"{prog}: error: {out} exists and is not empty; pass --force to overwrite it"
+            )
     try:
         dataset = load_dataset(args.dataset)
         recs, evs, _ = dataset_recordings(dataset, progress=not args.quiet)
@@ -896,7 +909,13 @@ def run_cli(args, prog: str = "granfric fit") -> int:
         raise UsageError(f"{prog}: error: {str(exc).splitlines()[0]}") from None
     loss = args.loss or "huber"
     result = fit_events(
-        recs, evs, names, init, loss=loss, max_steps=args.max_steps, progress=not args.quiet,
+        recs,
+        evs,
+        names,
+        init,
+        loss=loss,
+        max_steps=args.max_steps,
+        progress=not args.quiet,
         problem=problem,
     )
     if out is not None:

@@ -130,9 +130,7 @@ def print_events(summary: dict) -> None:
 
     print(f"  events          {summary['n']} re-stuck")
     print(f"  drop            {fmt('drop_mean', 1, 'Mg')} (sd {fmt('drop_sd', 1, 'Mg')})")
-    print(
-        f"  recurrence      {fmt('recurrence_mean', 1, 's')} (sd {fmt('recurrence_sd', 1, 's')})"
-    )
+    print(f"  recurrence      {fmt('recurrence_mean', 1, 's')} (sd {fmt('recurrence_sd', 1, 's')})")
     print(f"  slip duration   {fmt('slip_duration_mean', 1e3, 'ms')} (mean)")
     print(f"  peak velocity   {fmt('v_peak_mean', 1e3, 'mm/s')} (mean)")
     if "out" in summary:

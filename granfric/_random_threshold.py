@@ -36,10 +36,10 @@ from ._dimensionless import (
     velocity_scale,
 )
 from ._exact import (
+    _FAILED,
     _RESTUCK,
     _SAFE,
     _STEADY,
-    _FAILED,
     SolverOptions,
     _slip,
     _slip_field,

@@ -114,8 +114,14 @@ def test_schur_step_equals_the_dense_solve():
     Hge = np.einsum("ekp,ekq->epq", Jg, Je)
     Hee = np.einsum("ekp,ekq->epq", Je, Je)
     dg, de = _schur_solve(
-        Hgg, Hge, Hee, np.einsum("ekp,ek->p", Jg, r), np.einsum("ekp,ek->ep", Je, r),
-        mu, d[:nf], d[nf:].reshape(E, 2),
+        Hgg,
+        Hge,
+        Hee,
+        np.einsum("ekp,ek->p", Jg, r),
+        np.einsum("ekp,ek->ep", Je, r),
+        mu,
+        d[:nf],
+        d[nf:].reshape(E, 2),
     )
     np.testing.assert_allclose(np.concatenate([dg, de.ravel()]), want, rtol=1e-10, atol=1e-12)
 
@@ -126,8 +132,14 @@ def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):
     from fitting.cli import main
 
     recording = synthetic_recording(
-        **RIG, **TRUE, n_events=N_EVENTS, noise=1e-3, spike_rate=0.002, spike_size=0.02,
-        creep=0.05, seed=7,
+        **RIG,
+        **TRUE,
+        n_events=N_EVENTS,
+        noise=1e-3,
+        spike_rate=0.002,
+        spike_size=0.02,
+        creep=0.05,
+        seed=7,
     )
     data = tmp_path / "data"
     data.mkdir()
@@ -136,7 +148,7 @@ def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):
     (data / "dataset.toml").write_text(
         'title = "synthetic"\nreference = "tests/recordings.py"\n\n[[curves]]\n'
         'file = "rec.csv"\nkind = "force_series"\nx_unit = "s"\ny_unit = "1"\n'
-        f'k = {RIG["k"]}\nM = {RIG["M"]}\nV = {RIG["V"]}\n'
+        f"k = {RIG['k']}\nM = {RIG['M']}\nV = {RIG['V']}\n"
     )
     out_dir = tmp_path / "fit"
     assert main(["fit", str(data), "--events", "--json", "--quiet", "--out", str(out_dir)]) == 0

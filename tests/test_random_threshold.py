@@ -138,7 +138,9 @@ def test_flags_steady_sliding_and_invalid_thresholds():
     ev = gf.slips_from_thresholds(p, a, jnp.full(N_EVENTS, 0.22))
     assert list(ev.status_name) == ["steady-sliding"] * N_EVENTS
     assert np.all(np.isnan(ev.t_restick)) and np.isnan(ev.t_onset[1])
-    ev = gf.slips_from_thresholds(gf.FrictionParams(**PAPER), gf.Apparatus(**FIG2), [0.2, -0.1, 0.2, 0.2])
+    ev = gf.slips_from_thresholds(
+        gf.FrictionParams(**PAPER), gf.Apparatus(**FIG2), [0.2, -0.1, 0.2, 0.2]
+    )
     assert list(ev.status_name) == ["ok", "invalid-input", "ok", "ok"]
     assert np.isnan(ev.drop[1]) and np.isfinite(ev.drop[0])
     assert np.all(np.isnan(ev.t_onset[2:]))  # the invalid event breaks the time line
@@ -191,7 +193,11 @@ def test_cli_simulate_events_and_recording(tmp_path, capsys, fig2_events):
     # The recording loads as a force_series dataset, sample for sample the model's.
     ds = fitting.load_dataset(tmp_path)
     (curve,) = ds.curves
-    assert curve.kind == "force_series" and (curve.k, curve.M, curve.V) == (134.7, 0.0109, 113.33e-6)
+    assert curve.kind == "force_series" and (curve.k, curve.M, curve.V) == (
+        134.7,
+        0.0109,
+        113.33e-6,
+    )
     t, F = gf.sample_recording(p, a, ev, 2000.0)
     assert_close_pairs({"t": (curve.x, t), "F": (curve.y, F)}, rtol=1e-9, atol=1e-12)
     # A second run does not overwrite the recording without --force.
