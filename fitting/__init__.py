@@ -28,6 +28,9 @@ _FIT_NAMES = {
     "fit": "._optimise",
     "FitResult": "._optimise",
     "FitProblem": "._problem",
+    "fit_events": "._event_fit",
+    "EventFitResult": "._event_fit",
+    "EventProblem": "._event_fit",
     "gauss_newton": "._uncertainty",
 }
 
