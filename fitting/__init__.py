@@ -3,7 +3,8 @@
 The data half lives here: the dataset format (``docs/dataset-format.md``), its loader and
 the WebPlotDigitizer importer; they do not import the model, so data can be checked and
 imported without JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
-docs/fitting.md) imports granfric and JAX, lazily, on first use of those names.
+docs/fitting.md) imports granfric and JAX, lazily, on first use of those names; so does posterior
+sampling (``sample_posterior``, NUTS by blackjax, diagnostics by ArviZ).
 """
 
 from ._dataset import Curve as Curve
@@ -24,6 +25,10 @@ _FIT_NAMES = {
     "FitProblem": "._model",
     "gauss_newton": "._uncertainty",
     "make_synthetic": "._synthetic",
+    "sample_posterior": "._posterior",
+    "PosteriorResult": "._posterior",
+    "PosteriorWarning": "._posterior",
+    "Prior": "._posterior",
 }
 
 

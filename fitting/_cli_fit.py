@@ -25,9 +25,19 @@ def add_parser(sub) -> None:
     p.add_argument("--init", default="", help="start values, e.g. alpha=120,b=0.3 (SI / Mg)")
     p.add_argument("--method", choices=("exact", "smooth"), default="exact")
     p.add_argument("--optimizer", choices=("lm", "optimistix-lm", "adam-lbfgs"), default="lm")
-    p.add_argument("--loss", choices=("l2", "huber"), default="l2")
+    p.add_argument(
+        "--loss",
+        choices=("l2", "huber", "student-t"),
+        default="l2",
+        help="misfit / likelihood (student-t: --posterior only; its fit uses huber)",
+    )
     p.add_argument("--starts", type=int, default=1, help="number of starts (best kept)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the multi-start perturbations")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the multi-start perturbations and of the posterior chains",
+    )
     p.add_argument("--max-steps", type=int, default=200, help="iterations per optimiser run")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -38,6 +48,18 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--force", action="store_true", help="overwrite a non-empty RESULT_DIR")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    post = p.add_argument_group("posterior sampling (NUTS, after the fit; docs/fitting.md)")
+    post.add_argument("--posterior", action="store_true", help="sample the posterior")
+    post.add_argument("--chains", type=int, default=4, help="chains (vmapped), default 4")
+    post.add_argument("--samples", type=int, default=500, help="draws per chain, default 500")
+    post.add_argument("--warmup", type=int, default=500, help="adaptation steps, default 500")
+    post.add_argument(
+        "--prior",
+        action="append",
+        metavar="NAME=DIST(A,B)",
+        help="override a prior, e.g. alpha=lognormal(150,3); kinds: lognormal(median,factor), "
+        "loguniform(lo,hi), uniform(lo,hi), normal(mean,sd); repeatable",
+    )
     p.set_defaults(run=run)
 
 
@@ -88,6 +110,15 @@ def run(args) -> int:
         raise UsageError(f"{_PROG}: error: --starts must be >= 1, got {args.starts}")
     if args.max_steps < 1:
         raise UsageError(f"{_PROG}: error: --max-steps must be >= 1, got {args.max_steps}")
+    if args.posterior:
+        from ._posterior import check_cli_args
+
+        try:
+            check_cli_args(args, free)
+        except ValueError as exc:
+            raise UsageError(f"{_PROG}: error: {exc}") from None
+    elif args.loss == "student-t":
+        raise UsageError(f"{_PROG}: error: --loss student-t needs --posterior")
     out = Path(args.out) if args.out else None
     if out is not None and out.exists() and (not out.is_dir() or any(out.iterdir())):
         if not args.force:
@@ -115,7 +146,7 @@ def run(args) -> int:
         init,
         method=args.method,
         optimizer=args.optimizer,
-        loss=args.loss,
+        loss="huber" if args.loss == "student-t" else args.loss,
         starts=args.starts,
         seed=args.seed,
         max_steps=args.max_steps,
@@ -129,12 +160,24 @@ def run(args) -> int:
             write_report(out, problem, result, args.dataset, force=args.force)
         except FileExistsError as exc:
             raise UsageError(f"{_PROG}: error: {exc}") from None
+    posterior = None
+    if args.posterior:
+        from ._posterior import run_cli, summary_table, write_posterior
+
+        posterior = run_cli(args, dataset, problem, result, _PROG)
+        if out is not None:
+            write_posterior(out, posterior, force=True)
     if args.json:
-        print_json(result.as_json())
+        obj = result.as_json()
+        if posterior is not None:
+            obj["posterior"] = posterior.summary
+        print_json(obj)
     else:
         from ._report import table
 
         print(table(result))
+        if posterior is not None:
+            print(summary_table(posterior))
         if out is not None:
             print(f"  report written to {out}")
     return 0

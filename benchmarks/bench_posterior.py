@@ -1,0 +1,112 @@
+"""Posterior benchmark (run: python benchmarks/bench_posterior.py [--chains 4 --samples 500]).
+
+Whole process: ``granfric fit DATASET --posterior --chains 4 --samples 500 --warmup 500
+--json`` in a subprocess (import, load, compile, least-squares fit, warmup, sampling,
+diagnostics) on a 7-curve dataset of about 150 points cut from data/synthetic (written to a
+temporary directory: period_vs_V and amplitude_vs_V at k = 134.7 N/m, period_vs_V at
+k = 1077 N/m, the three slip_velocity curves every 4th point, the force series every 8th).
+Requirement: <= 10 minutes on 2 cores. Also printed: what one gradient of the log
+posterior costs (compiled, forward mode, one position) and how many leapfrog steps a draw
+takes (mean over all draws), from the report's ``posterior.timings``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+#: File -> stride of the benchmark dataset (7 curves, ~150 points).
+PICK = {
+    "period_vs_V_k134.7.csv": 1,
+    "amplitude_vs_V_k134.7.csv": 1,
+    "period_vs_V_k1077.csv": 1,
+    "slip_velocity_V40um.csv": 4,
+    "slip_velocity_V113um.csv": 4,
+    "slip_velocity_V400um.csv": 4,
+    "force_series_fig2.csv": 8,
+}
+
+
+def write_dataset(path: Path) -> int:
+    """Write the benchmark dataset (CSV in SI + manifest) to ``path``; return its points."""
+    sys.path.insert(0, str(ROOT))
+    import fitting
+
+    ds = fitting.load_dataset(ROOT / "data/synthetic")
+    lines = ['title = "posterior benchmark (cut from data/synthetic)"', 'reference = "synthetic"']
+    n = 0
+    units = dict(period_vs_V="s", amplitude_vs_V="m", slip_velocity="m/s", force_series="1")
+    for c in ds.curves:
+        if c.file not in PICK:
+            continue
+        c = dataclasses.replace(c, x=c.x[:: PICK[c.file]], y=c.y[:: PICK[c.file]])
+        n += c.x.size
+        np.savetxt(path / c.file, np.column_stack([c.x, c.y]), delimiter=",", fmt="%.12g")
+        lines += ["", "[[curves]]", f'file = "{c.file}"', f'kind = "{c.kind}"']
+        lines += [f'x_unit = "{"m/s" if c.kind.endswith("_vs_V") else "s"}"']
+        lines += [f'y_unit = "{units[c.kind]}"', f"k = {c.k!r}", f"M = {c.M!r}"]
+        if c.V is not None:
+            lines.append(f"V = {c.V!r}")
+        if c.sigma is not None:
+            lines.append(f"sigma = {c.sigma!r}")
+    (path / "dataset.toml").write_text("\n".join(lines) + "\n")
+    return n
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--chains", type=int, default=4)
+    ap.add_argument("--samples", type=int, default=500)
+    ap.add_argument("--warmup", type=int, default=500)
+    args = ap.parse_args()
+    exe = Path(sys.executable).with_name("granfric")
+    print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
+    with tempfile.TemporaryDirectory() as tmp:
+        n = write_dataset(Path(tmp))
+        print(f"dataset: {len(PICK)} curves, {n} points")
+        cmd = [str(exe), "fit", tmp, "--posterior", "--json", "--quiet"]
+        cmd += ["--chains", str(args.chains), "--samples", str(args.samples)]
+        cmd += ["--warmup", str(args.warmup)]
+        t = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        elapsed = time.perf_counter() - t
+    report = json.loads(proc.stdout)
+    post = report["posterior"]
+    tm = post["timings"]
+    print(f"load average at end: {os.getloadavg()[0]:.1f}")
+    print(
+        f"whole process: granfric fit --posterior, {args.chains} chains x {args.samples} draws "
+        f"(warmup {args.warmup}): {elapsed:.0f} s (requirement <= 600 s) "
+        f"{'PASS' if elapsed <= 600 else 'FAIL'}"
+    )
+    print(
+        f"  least-squares fit {report['elapsed_s']:.1f} s, warmup (incl. compile) "
+        f"{tm['warmup_s']:.1f} s, sampling (incl. compile) {tm['sampling_s']:.1f} s"
+    )
+    print(
+        f"  one gradient of the log posterior: {1e3 * tm['gradient_s']:.1f} ms "
+        f"({report['n_points']} points, forward mode, one position)"
+    )
+    print(f"  leapfrog steps per draw: {tm['leapfrog_per_draw']:.1f} (mean over all draws)")
+    print(f"  divergences {post['divergences']}, draws {post['draws']}")
+    for name in post["mean"]:
+        print(
+            f"  {name:<6} mean {post['mean'][name]:.5g}  sd {post['sd'][name]:.3g}  "
+            f"R-hat {post['rhat'][name]:.3f}  ess_bulk {post['ess_bulk'][name]:.0f}"
+        )
+    if proc.stderr.strip():
+        print("stderr of the run:\n" + proc.stderr.strip())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,806 @@
+"""Posterior sampling of the friction parameters with NUTS (blackjax), diagnostics by ArviZ.
+
+The likelihood is the least-squares fit's own residual model (``FitProblem``): with r(θ)
+the weighted residuals (model − data)/σ of every real data point and s a noise scale,
+
+    l2:         log L = −½ Σ (r/s)²              − N log s
+    huber:      log L = −Σ ρ_c(r/s)              − N log s   (ρ_c: Huber, c = HUBER_C)
+    student-t:  log L = −(ν+1)/2 Σ log(1 + (r/s)²/ν) − N log s   (ν = STUDENT_NU)
+
+up to constants. s = 1 is fixed when every curve states its σ and the loss is l2 (the
+case where the Gauss–Newton errors use s² = 1); otherwise s is sampled ("noise_scale",
+its prior ``NOISE_PRIOR``), which is the Bayesian counterpart of the reduced-χ² rescaling.
+
+Parameters are sampled in θ = (log p for the free friction parameters, the problem's scaled
+nuisance parameters, log s). The nuisance parameters (time origins, slip-onset offsets,
+position offsets) are **sampled**, not profiled: profiling would need an inner optimisation
+and its implicit derivative at every gradient, while sampling them costs one more column
+of the same forward-mode Jacobian, and it carries their uncertainty into α, b, F0, F1
+(profiling would understate it). Their priors are Gaussians around the least-squares
+values (``NUISANCE_PRIOR_SD``, in the problem's units: a quarter period for a time origin),
+weak against the data but needed: a periodic series is unchanged by a shift of one period,
+so a flat prior on its time origin would make the posterior improper.
+
+NUTS runs in whitened coordinates z, θ = θ* + L z, with θ* the least-squares optimum and
+L Lᵀ the Laplace covariance (the Gauss–Newton Hessian plus the prior's curvature), so the
+sampler sees a near-unit-covariance target; blackjax's window adaptation then tunes the
+step size and a diagonal mass matrix per chain, chains vmapped. Gradients are forward mode
+(the solvers run with ``diffrax.ForwardMode``), handed to blackjax through a custom VJP.
+See docs/fitting.md, "Posterior sampling".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._model import PARAM_UNITS
+
+#: Medians of the default log-normal priors: the paper's values (Furukawa & Hayakawa).
+PAPER_VALUES = {"alpha": 146.99, "b": 0.392, "F0": 0.44, "F1": 0.22, "n": 2.0}
+#: Width of the default priors: log p ~ Normal(log p_paper, log PRIOR_FACTOR), so the
+#: central 95 % of the prior spans a factor PRIOR_FACTOR**1.96 ≈ 8.6 either side.
+PRIOR_FACTOR = 3.0
+#: Default prior of the noise scale s (when sampled): median 1 (the σ as given or
+#: defaulted), a factor 100 per standard deviation.
+NOISE_PRIOR = "lognormal(1, 100)"
+#: Prior standard deviation of each nuisance kind around its least-squares value, in the
+#: problem's nuisance units (time origin: the start's period; slip-onset offset: its slip
+#: duration; position offset: the curve's y range).
+NUISANCE_PRIOR_SD = {"t_offset": 0.25, "tau_offset": 0.3, "x_offset": 1.0}
+#: Degrees of freedom of the Student-t likelihood.
+STUDENT_NU = 4.0
+#: Huber threshold in units of s (as the fit's HUBER_C in units of its robust scale).
+HUBER_C = 1.345
+#: Diagnostics that trigger a warning.
+RHAT_MAX = 1.01
+ESS_PER_CHAIN_MIN = 100
+LOSSES = ("l2", "huber", "student-t")
+
+
+class PosteriorWarning(UserWarning):
+    """A posterior diagnostic failed (R-hat, effective draws or divergences)."""
+
+
+# ---------------------------------------------------------------------- priors
+_PRIOR_RE = re.compile(r"^\s*([A-Za-z_]\w*)\s*\(\s*([^()]*)\)\s*$")
+
+
+@dataclasses.dataclass(frozen=True)
+class Prior:
+    """A prior on a positive parameter p, evaluated on θ = log p.
+
+    Kinds (arguments in the parameter's own unit):
+        lognormal(median, factor): log p ~ Normal(log median, log factor), factor > 1.
+        loguniform(lo, hi): log p ~ Uniform(log lo, log hi), 0 < lo < hi.
+        uniform(lo, hi): p ~ Uniform(lo, hi), 0 <= lo < hi.
+        normal(mean, sd): p ~ Normal(mean, sd) restricted to p > 0.
+    """
+
+    kind: str
+    a: float
+    b: float
+
+    def __post_init__(self):
+        a, b = self.a, self.b
+        ok = {
+            "lognormal": a > 0 and b > 1,
+            "loguniform": 0 < a < b,
+            "uniform": 0 <= a < b,
+            "normal": b > 0,
+        }
+        if self.kind not in ok:
+            raise ValueError(f"unknown prior {self.kind!r}; expected one of {', '.join(ok)}")
+        if not (math.isfinite(a) and math.isfinite(b) and ok[self.kind]):
+            need = {
+                "lognormal": "median > 0 and factor > 1",
+                "loguniform": "0 < lo < hi",
+                "uniform": "0 <= lo < hi",
+                "normal": "sd > 0",
+            }[self.kind]
+            raise ValueError(f"prior {self}: arguments must satisfy {need}")
+
+    def __str__(self):
+        return f"{self.kind}({self.a:g}, {self.b:g})"
+
+    def logpdf(self, theta):
+        """Log density of θ = log p (Jacobian of p -> log p included), up to a constant."""
+        if self.kind == "lognormal":
+            mu, s = math.log(self.a), math.log(self.b)
+            return -0.5 * ((theta - mu) / s) ** 2
+        p = jnp.exp(theta)
+        if self.kind == "normal":
+            return -0.5 * ((p - self.a) / self.b) ** 2 + theta
+        lo = -jnp.inf if self.a == 0 else math.log(self.a)
+        inside = (theta >= lo) & (theta <= math.log(self.b))
+        value = jnp.zeros_like(theta) if self.kind == "loguniform" else theta
+        return jnp.where(inside, value, -jnp.inf)
+
+    def curvature(self) -> float:
+        """A typical −∂² logpdf/∂θ² (preconditioning only): 1/(prior sd of θ)²."""
+        lo, hi = self.interval(0.6827)
+        return 1.0 / (0.5 * math.log(hi / lo)) ** 2
+
+    def interval(self, mass: float = 0.95) -> tuple[float, float]:
+        """Central interval of p holding ``mass`` of the prior."""
+        q_lo, q_hi = 0.5 * (1 - mass), 0.5 * (1 + mass)
+        if self.kind == "lognormal":
+            z = statistics.NormalDist().inv_cdf(q_hi)
+            return self.a / self.b**z, self.a * self.b**z
+        if self.kind == "loguniform":
+            r = self.b / self.a
+            return self.a * r**q_lo, self.a * r**q_hi
+        if self.kind == "uniform":
+            w = self.b - self.a
+            return self.a + q_lo * w, self.a + q_hi * w
+        nd = statistics.NormalDist(self.a, self.b)
+        c0 = nd.cdf(0.0)
+        return tuple(nd.inv_cdf(c0 + q * (1 - c0)) for q in (q_lo, q_hi))
+
+    def sample(self, rng, size) -> np.ndarray:
+        """Draws of p (numpy)."""
+        if self.kind == "lognormal":
+            return self.a * self.b ** rng.standard_normal(size)
+        if self.kind == "loguniform":
+            return self.a * (self.b / self.a) ** rng.uniform(size=size)
+        if self.kind == "uniform":
+            return rng.uniform(self.a, self.b, size)
+        nd = statistics.NormalDist(self.a, self.b)
+        c0 = nd.cdf(0.0)
+        return np.array([nd.inv_cdf(c0 + u * (1 - c0)) for u in rng.uniform(size=size)])
+
+
+def parse_prior(text: str) -> Prior:
+    """A prior from ``kind(a, b)`` text, e.g. ``lognormal(150, 3)`` (no eval: a regular
+    expression and ``float``)."""
+    m = _PRIOR_RE.match(text)
+    if not m:
+        raise ValueError(f"prior {text!r}: expected kind(a, b), e.g. lognormal(150, 3)")
+    kind, args = m.group(1).lower(), [t.strip() for t in m.group(2).split(",")]
+    if len(args) != 2:
+        raise ValueError(f"prior {text!r}: {kind} takes two numbers, got {len(args)}")
+    try:
+        a, b = (float(t) for t in args)
+    except ValueError:
+        raise ValueError(f"prior {text!r}: arguments must be numbers") from None
+    return Prior(kind, a, b)
+
+
+def default_priors(free) -> dict[str, Prior]:
+    """The documented default priors: log-normal around the paper's values, factor 3."""
+    return {name: Prior("lognormal", PAPER_VALUES[name], PRIOR_FACTOR) for name in free}
+
+
+def _resolve_priors(free, priors, sample_noise) -> dict[str, Prior]:
+    out = default_priors(free)
+    if sample_noise:
+        out["noise_scale"] = parse_prior(NOISE_PRIOR)
+    known = tuple(out)
+    for name, value in (priors or {}).items():
+        if name not in known:
+            raise ValueError(
+                f"prior given for {name!r}, which is not sampled here; sampled: {', '.join(known)}"
+            )
+        out[name] = value if isinstance(value, Prior) else parse_prior(str(value))
+    return out
+
+
+# ---------------------------------------------------------------------- result
+@dataclasses.dataclass
+class PosteriorResult:
+    """The outcome of :func:`sample_posterior`.
+
+    Attributes:
+        idata: ArviZ ``InferenceData``: group ``posterior`` holds the free friction
+            parameters (SI / M g), ``noise_scale`` if sampled and the nuisance parameters
+            (``nuisance`` dimension, s or m); ``sample_stats`` holds ``diverging``,
+            ``n_steps`` (leapfrog steps per draw), ``acceptance_rate``, ``lp``.
+        summary: the ``"posterior"`` JSON object: mean, sd, hdi_95, prior_95, rhat,
+            ess_bulk (name -> value), draws, divergences, plus settings and timings.
+        warnings: the failed diagnostics, as printed.
+        fit: the least-squares :class:`fitting.FitResult` the chains started from.
+        priors: name -> :class:`Prior`.
+    """
+
+    idata: object
+    summary: dict
+    warnings: list
+    fit: object
+    priors: dict
+
+
+# ---------------------------------------------------------------------- log density
+def _log_likelihood(r, log_s, loss):
+    u = r * jnp.exp(-log_s)
+    if loss == "l2":
+        terms = 0.5 * u * u
+    elif loss == "huber":
+        a = jnp.abs(u)
+        terms = jnp.where(a <= HUBER_C, 0.5 * u * u, HUBER_C * (a - 0.5 * HUBER_C))
+    else:
+        terms = 0.5 * (STUDENT_NU + 1.0) * jnp.log1p(u * u / STUDENT_NU)
+    return -jnp.sum(terms) - r.size * log_s
+
+
+def _forward_value_and_grad(f):
+    """f: R^D -> R as a function whose reverse-mode derivative is computed in forward mode
+    (D tangents in one vmapped JVP), for samplers that call ``jax.value_and_grad``."""
+
+    def value_and_grad(z):
+        def twice(x):
+            y = f(x)
+            return y, y
+
+        g, v = jax.jacfwd(twice, has_aux=True)(z)
+        return v, g
+
+    @jax.custom_vjp
+    def wrapped(z):
+        return f(z)
+
+    def fwd(z):
+        v, g = value_and_grad(z)
+        return v, g
+
+    def bwd(g, ct):
+        return (ct * g,)
+
+    wrapped.defvjp(fwd, bwd)
+    return wrapped, value_and_grad
+
+
+# ---------------------------------------------------------------------- sampler
+def sample_posterior(
+    dataset,
+    free=None,
+    init: Mapping[str, float] | None = None,
+    *,
+    method: str = "exact",
+    loss: str = "l2",
+    priors: Mapping[str, str | Prior] | None = None,
+    chains: int = 4,
+    samples: int = 500,
+    warmup: int = 500,
+    seed: int = 0,
+    max_doublings: int = 8,
+    fit_result=None,
+    problem=None,
+    progress: bool = False,
+):
+    """Sample the posterior of the free friction parameters with NUTS.
+
+    The least-squares fit (``fitting.fit``, same loss; Huber for ``student-t``) is run
+    first unless ``fit_result`` is given; the chains start near its optimum. Model and
+    likelihood: module docstring of ``fitting._posterior`` and docs/fitting.md.
+
+    Args:
+        dataset: a :class:`fitting.Dataset`.
+        free: parameters to sample (default α, b, F0, F1).
+        init: start values of the least-squares fit (and values of the fixed parameters).
+        method: "exact" or "smooth" solver.
+        loss: "l2" (Gaussian), "huber" or "student-t" likelihood of the weighted residuals.
+        priors: name -> prior (``"lognormal(150, 3)"`` text or :class:`Prior`), overriding
+            the defaults (``default_priors``; ``NOISE_PRIOR`` for ``noise_scale``).
+        chains: independent chains, vmapped (each adapts its own step size and mass matrix).
+        samples: draws kept per chain.
+        warmup: window-adaptation steps per chain (discarded).
+        seed: seed of the chains.
+        max_doublings: NUTS tree-depth limit (at most 2**max_doublings leapfrog steps).
+        fit_result: a finished least-squares fit of the same problem (skips the fit).
+        problem: a prebuilt :class:`fitting.FitProblem` (reuses its compiled functions).
+        progress: progress bars on stderr (tqdm).
+
+    Returns:
+        A :class:`PosteriorResult`. Failed diagnostics (R-hat > ``RHAT_MAX``, ess_bulk <
+        ``ESS_PER_CHAIN_MIN`` per chain, any divergence) are also emitted as
+        :class:`PosteriorWarning`.
+    """
+    import blackjax
+
+    from ._fit import fit
+    from ._model import DEFAULT_FREE, FitProblem
+
+    t_begin = time.monotonic()
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
+    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
+        if not (isinstance(value, int | np.integer) and value >= low):
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    free = tuple(DEFAULT_FREE if free is None else free)
+    if problem is None:
+        problem = FitProblem(dataset, free, init, method=method)
+    free = tuple(problem.free)
+    fit_loss = "l2" if loss == "l2" else "huber"
+    if fit_result is None:
+        fit_result = fit(dataset, free, init, loss=fit_loss, problem=problem, progress=progress)
+    theta_star = np.asarray(fit_result.theta, float)
+    nf = problem.n_free
+    sigma_known = all(c.sigma is not None for c in problem.curves)
+    sample_noise = not (loss == "l2" and sigma_known)
+    prior = _resolve_priors(free, priors, sample_noise)
+
+    # Real residuals (padding has r = 0 and a zero Jacobian row) and the Laplace scale.
+    r0, J0 = problem.value_and_jacobian(theta_star)
+    real = np.flatnonzero(np.any(J0 != 0, axis=1) | (r0 != 0))
+    r0, J0 = r0[real], J0[real]
+    n_real = real.size
+    if sample_noise:
+        if loss == "l2":
+            s0 = math.sqrt(float(r0 @ r0) / max(n_real - theta_star.size, 1))
+        else:
+            s0 = 1.4826 * float(np.median(np.abs(r0)))
+        log_s0 = math.log(max(s0, 1e-12))
+    nuis_sd = np.array([NUISANCE_PRIOR_SD[n.name] for n in problem.nuisances], float)
+    D = theta_star.size + int(sample_noise)
+    center = np.concatenate([theta_star, [log_s0] if sample_noise else []])
+    H = np.zeros((D, D))
+    scale2 = math.exp(2 * log_s0) if sample_noise else 1.0
+    H[: theta_star.size, : theta_star.size] = J0.T @ J0 / scale2
+    prior_curv = [prior[name].curvature() for name in free] + list(1.0 / nuis_sd**2)
+    if sample_noise:
+        H[-1, -1] = 2.0 * n_real
+        prior_curv.append(prior["noise_scale"].curvature())
+    H += np.diag(prior_curv)
+    evals, evecs = np.linalg.eigh(H)
+    L = evecs / np.sqrt(np.maximum(evals, 1e-12 * evals.max()))  # L Lᵀ = H⁻¹
+
+    residual = problem.residual_function()
+    real_j = jnp.asarray(real)
+    center_j, L_j = jnp.asarray(center), jnp.asarray(L)
+    nuis_center = jnp.asarray(theta_star[nf:])
+    nuis_sd_j = jnp.asarray(nuis_sd)
+    free_priors = [prior[name] for name in free]
+    noise_prior = prior.get("noise_scale")
+
+    def log_prior(x):
+        lp = sum(pr.logpdf(x[j]) for j, pr in enumerate(free_priors))
+        lp = lp - 0.5 * jnp.sum(((x[nf : theta_star.size] - nuis_center) / nuis_sd_j) ** 2)
+        if sample_noise:
+            lp = lp + noise_prior.logpdf(x[-1])
+        return lp
+
+    def log_posterior_x(x):
+        theta = x[: theta_star.size]
+        log_s = x[-1] if sample_noise else jnp.zeros(())
+        r = residual(theta)[real_j]
+        return _log_likelihood(r, log_s, loss) + log_prior(x)
+
+    def to_x(z):
+        return center_j + L_j @ z
+
+    def log_density_z(z):
+        value = log_posterior_x(to_x(z))
+        return jnp.where(jnp.isnan(value), -jnp.inf, value)
+
+    logdensity, value_and_grad = _forward_value_and_grad(log_density_z)
+
+    # ---- warmup (vmapped over chains) and sampling in chunks with progress
+    key = jax.random.PRNGKey(seed)
+    k_init, k_warm, k_sample = jax.random.split(key, 3)
+    z0 = 0.5 * jax.random.normal(k_init, (chains, D))
+    adapt = blackjax.window_adaptation(
+        blackjax.nuts,
+        logdensity,
+        max_num_doublings=max_doublings,
+        adaptation_info_fn=_no_info,
+    )
+    say = _Say(progress)
+    say(f"NUTS warmup: {chains} chains x {warmup} steps (compiling first)")
+    t_warm = time.monotonic()
+    if warmup:
+
+        @jax.jit
+        def run_warmup(keys, z):
+            return jax.vmap(lambda k, x: adapt.run(k, x, num_steps=warmup)[0])(keys, z)
+
+        res = run_warmup(jax.random.split(k_warm, chains), z0)
+        states, params = res.state, res.parameters
+    else:
+        states = jax.vmap(lambda x: blackjax.nuts.init(x, logdensity))(z0)
+        params = dict(step_size=jnp.full(chains, 0.1), inverse_mass_matrix=jnp.ones((chains, D)))
+    jax.block_until_ready(states)
+    t_warm = time.monotonic() - t_warm
+
+    chunk = min(samples, 50)
+
+    @jax.jit
+    def run_chunk(states, keys, params):
+        def one_chain(state, keys, step_size, imm):
+            kernel = blackjax.nuts(
+                logdensity, step_size, imm, max_num_doublings=max_doublings
+            ).step
+
+            def body(st, k):
+                st, info = kernel(k, st)
+                return st, (
+                    st.position,
+                    st.logdensity,
+                    info.is_divergent,
+                    info.num_integration_steps,
+                    info.acceptance_rate,
+                )
+
+            return jax.lax.scan(body, state, keys)
+
+        return jax.vmap(one_chain)(
+            states, keys, params["step_size"], params["inverse_mass_matrix"]
+        )
+
+    t_samp = time.monotonic()
+    outs = []
+    keys = jax.random.split(k_sample, chains * samples).reshape(chains, samples, -1)
+    bar = _bar(progress, samples, "NUTS sampling (draws per chain)")
+    done = 0
+    while done < samples:
+        n = min(chunk, samples - done)
+        ks = keys[:, done : done + n]
+        if n < chunk:  # keep one compiled chunk length: pad, then drop the extra draws
+            ks = jnp.concatenate([ks, keys[:, : chunk - n]], axis=1)
+        states_new, out = run_chunk(states, ks, params)
+        if n < chunk:
+            out = jax.tree.map(lambda a: a[:, :n], out)
+            # the state after the padded steps is not used again
+        states = states_new
+        outs.append(jax.tree.map(np.asarray, out))
+        done += n
+        bar.update(n)
+    bar.close()
+    t_samp = time.monotonic() - t_samp
+    z, lp, diverging, n_steps, accept = (np.concatenate(p, axis=1) for p in zip(*outs, strict=True))
+
+    # ---- timing of one gradient (compiled, single position)
+    vg = jax.jit(value_and_grad)
+    jax.block_until_ready(vg(jnp.zeros(D)))
+    best = math.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        jax.block_until_ready(vg(jnp.zeros(D)))
+        best = min(best, time.perf_counter() - t)
+
+    # ---- back to physical parameters, ArviZ
+    x = center + z @ L.T
+    posterior = {name: np.exp(x[..., j]) for j, name in enumerate(free)}
+    if sample_noise:
+        posterior["noise_scale"] = np.exp(x[..., -1])
+    nuis_names = [f"{n.name}:{problem.curves[n.curve].file}" for n in problem.nuisances]
+    if problem.nuisances:
+        theta_draws = x[..., : theta_star.size]
+        flat = theta_draws.reshape(-1, theta_star.size)
+        vals = np.array([problem.nuisance_values(t) for t in flat])
+        posterior["nuisance"] = vals.reshape(chains, samples, -1)
+    idata = az.from_dict(
+        posterior=posterior,
+        sample_stats=dict(
+            diverging=diverging, n_steps=n_steps, acceptance_rate=accept, lp=lp
+        ),
+        coords={"nuisance_name": nuis_names} if nuis_names else None,
+        dims={"nuisance": ["nuisance_name"]} if nuis_names else None,
+        attrs=dict(
+            priors=str({name: str(p) for name, p in prior.items()}),
+            loss=loss,
+            method=problem.method,
+        ),
+    )
+    az = _arviz()
+    reported = list(free) + (["noise_scale"] if sample_noise else [])
+    summary, messages = _summarise(az, idata, reported, prior, chains, samples)
+    summary.update(
+        units={name: PARAM_UNITS.get(name, "") for name in reported},
+        priors={name: str(prior[name]) for name in reported},
+        nuisance_prior_sd={name: NUISANCE_PRIOR_SD[name.split(":")[0]] for name in nuis_names},
+        noise_scale_sampled=sample_noise,
+        settings=dict(
+            chains=chains,
+            samples=samples,
+            warmup=warmup,
+            seed=seed,
+            loss=loss,
+            method=problem.method,
+            max_doublings=max_doublings,
+        ),
+        timings=dict(
+            gradient_s=best,
+            leapfrog_per_draw=float(np.mean(n_steps)),
+            warmup_s=t_warm,
+            sampling_s=t_samp,
+            total_s=time.monotonic() - t_begin,
+        ),
+    )
+    for message in messages:
+        warnings.warn(message, PosteriorWarning, stacklevel=2)
+    return PosteriorResult(
+        idata=idata, summary=summary, warnings=messages, fit=fit_result, priors=prior
+    )
+
+
+def _arviz():
+    # ArviZ 0.23 announces its 1.0 refactor with a FutureWarning on import; the API used
+    # here (InferenceData, hdi, rhat, ess) is the 0.x one, pinned below 1 in pyproject.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz
+
+    return arviz
+
+
+def _no_info(state, info, adaptation_state):
+    return None
+
+
+def _summarise(az, idata, names, prior, chains, samples):
+    post = idata.posterior
+    hdi = az.hdi(idata, hdi_prob=0.95, var_names=names)
+    rhat = az.rhat(idata, var_names=names)
+    ess = az.ess(idata, var_names=names, method="bulk")
+    div = int(np.asarray(idata.sample_stats["diverging"]).sum())
+    out = dict(mean={}, sd={}, hdi_95={}, prior_95={}, rhat={}, ess_bulk={})
+    for name in names:
+        v = np.asarray(post[name])
+        out["mean"][name] = float(v.mean())
+        out["sd"][name] = float(v.std(ddof=1))
+        out["hdi_95"][name] = [float(t) for t in np.asarray(hdi[name])]
+        out["prior_95"][name] = [float(t) for t in prior[name].interval(0.95)]
+        out["rhat"][name] = float(rhat[name])
+        out["ess_bulk"][name] = float(ess[name])
+    out["draws"] = int(chains * samples)
+    out["divergences"] = div
+    messages = []
+    for name in names:
+        if not out["rhat"][name] <= RHAT_MAX:
+            messages.append(
+                f"R-hat of {name} is {out['rhat'][name]:.3f} > {RHAT_MAX}: "
+                "the chains disagree; run longer (--warmup, --samples)"
+            )
+        if not out["ess_bulk"][name] >= ESS_PER_CHAIN_MIN * chains:
+            messages.append(
+                f"only {out['ess_bulk'][name]:.0f} effective draws of {name} "
+                f"(< {ESS_PER_CHAIN_MIN} per chain); run longer (--samples)"
+            )
+    if div:
+        messages.append(
+            f"{div} divergent transitions of {chains * samples} draws: the intervals may be "
+            "biased; more --warmup, or a tighter prior"
+        )
+    return out, messages
+
+
+class _Say:
+    def __init__(self, enabled):
+        self.enabled = enabled
+
+    def __call__(self, text):
+        if self.enabled:
+            sys.stderr.write(f"[granfric fit] {text}\n")
+            sys.stderr.flush()
+
+
+def _bar(enabled, total, desc):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, disable=not enabled, file=sys.stderr, leave=False)
+
+
+# ---------------------------------------------------------------------- output
+def _label(name):
+    unit = PARAM_UNITS.get(name, "")
+    return f"{name} ({unit})" if unit else name
+
+
+def plot_corner(result) -> bytes:
+    """Corner plot (PNG bytes) of the reported parameters: histograms of each marginal with
+    its prior density and 95 % HDI on the diagonal, pairwise draws below.
+
+    Hand-written rather than ``arviz.plot_pair``: it overlays the prior on each marginal
+    (the comparison the posterior exists for) and labels the axes with units.
+    """
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    names = list(result.summary["mean"])
+    post = result.idata.posterior
+    draws = {n: np.asarray(post[n]).ravel() for n in names}
+    k = len(names)
+    fig, axes = plt.subplots(k, k, figsize=(2.3 * k + 0.6, 2.3 * k + 0.6), squeeze=False)
+    rng = np.random.default_rng(0)
+    for i, a in enumerate(names):
+        for j, b in enumerate(names):
+            ax = axes[i, j]
+            if j > i:
+                ax.set_axis_off()
+                continue
+            if i == j:
+                v = draws[a]
+                lo, hi = np.quantile(v, [0.001, 0.999])
+                pad = 0.1 * (hi - lo) or 0.1 * abs(lo) or 1.0
+                edges = np.linspace(lo - pad, hi + pad, 40)
+                ax.hist(v, bins=edges, density=True, color="C0", alpha=0.7, label="posterior")
+                pr = result.priors[a].sample(rng, 20000)
+                ax.hist(
+                    pr, bins=edges, density=True, histtype="step", color="C1", label="prior"
+                )
+                for t in result.summary["hdi_95"][a]:
+                    ax.axvline(t, color="k", lw=0.8, ls="--")
+                ax.set_yticks([])
+                ax.set_ylabel("density" if j == 0 else "")
+                if i == 0:
+                    ax.legend(fontsize=7, loc="upper right")
+            else:
+                ax.plot(draws[b], draws[a], ".", ms=1.5, alpha=0.3, color="C0")
+                ax.set_ylabel(_label(a) if j == 0 else "")
+            ax.set_xlabel(_label(b) if i == k - 1 else "")
+            ax.tick_params(labelsize=7)
+    fig.suptitle("Posterior (NUTS draws, all chains); prior in orange, 95 % HDI dashed")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plot_traces(result) -> bytes:
+    """Trace plot (PNG bytes): each reported parameter against draw number, one line per
+    chain, divergent draws marked (the ArviZ trace layout, with units on the axes)."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    names = list(result.summary["mean"])
+    post = result.idata.posterior
+    div = np.asarray(result.idata.sample_stats["diverging"], bool)
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 1.8 * len(names) + 0.6), squeeze=False)
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        v = np.asarray(post[name])
+        for c in range(v.shape[0]):
+            ax.plot(v[c], lw=0.6, color=f"C{c % 10}", label=f"chain {c}")
+            d = np.flatnonzero(div[c])
+            ax.plot(d, v[c, d], "x", color="r", ms=4)
+        ax.set_ylabel(_label(name))
+        ax.set_title(
+            f"{name}: R-hat {result.summary['rhat'][name]:.3f}, "
+            f"ess_bulk {result.summary['ess_bulk'][name]:.0f}",
+            fontsize=8,
+        )
+    axes[-1, 0].set_xlabel("draw (after warmup)")
+    axes[0, 0].legend(fontsize=7, ncol=4, loc="upper right")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_posterior(out_dir, result, *, force: bool = False):
+    """Write ``posterior.nc`` (ArviZ netCDF), ``posterior.json`` (the summary),
+    ``posterior_corner.png`` and ``posterior_trace.png`` into ``out_dir``, atomically.
+
+    Returns:
+        The list of paths written.
+    """
+    import json
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from ._io import atomic_write_bytes, atomic_write_text
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / n for n in ("posterior.nc", "posterior.json", "posterior_corner.png")]
+    paths.append(out / "posterior_trace.png")
+    if not force:
+        for p in paths:
+            if p.exists():
+                raise FileExistsError(f"{p} exists; pass --force to overwrite it")
+    fd, tmp = tempfile.mkstemp(prefix=".posterior.", suffix=".nc.tmp", dir=out)
+    os.close(fd)
+    try:
+        result.idata.to_netcdf(tmp)
+        os.replace(tmp, paths[0])
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    atomic_write_text(paths[1], json.dumps(result.summary, indent=2) + "\n", force=True)
+    atomic_write_bytes(paths[2], plot_corner(result), force=True)
+    atomic_write_bytes(paths[3], plot_traces(result), force=True)
+    return paths
+
+
+def summary_table(result) -> str:
+    """Plain-text table of the posterior summary (the CLI's non-JSON output)."""
+    s = result.summary
+    lines = [
+        f"posterior: NUTS, {s['settings']['chains']} chains x {s['settings']['samples']} draws "
+        f"(warmup {s['settings']['warmup']}), {s['divergences']} divergences, "
+        f"{s['timings']['leapfrog_per_draw']:.1f} leapfrog steps per draw",
+        f"  {'param':<12} {'mean':>11} {'sd':>10} {'95% HDI':>25} {'prior 95%':>25} "
+        f"{'R-hat':>6} {'ess':>6}",
+    ]
+    for name in s["mean"]:
+        h, p = s["hdi_95"][name], s["prior_95"][name]
+        lines.append(
+            f"  {name:<12} {s['mean'][name]:11.5g} {s['sd'][name]:10.3g} "
+            f"{'[' + format(h[0], '.4g') + ', ' + format(h[1], '.4g') + ']':>25} "
+            f"{'[' + format(p[0], '.4g') + ', ' + format(p[1], '.4g') + ']':>25} "
+            f"{s['rhat'][name]:6.3f} {s['ess_bulk'][name]:6.0f}"
+        )
+    return "\n".join(lines)
+
+
+def _cli_priors(items, free) -> dict[str, Prior]:
+    priors = {}
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise ValueError(f"--prior {item!r}: expected name=dist(a, b)")
+        if name not in (*free, "noise_scale"):
+            raise ValueError(
+                f"--prior {item!r}: {name!r} is not sampled; expected one of "
+                f"{', '.join((*free, 'noise_scale'))}"
+            )
+        try:
+            priors[name] = parse_prior(text)
+        except ValueError as exc:
+            raise ValueError(f"--prior {name}: {exc}") from None
+    return priors
+
+
+def check_cli_args(args, free) -> None:
+    """Check the ``--posterior`` flags before any work (ValueError with a one-line reason)."""
+    for flag, value, low in (("chains", args.chains, 1), ("samples", args.samples, 4)):
+        if value < low:
+            raise ValueError(f"--{flag} must be >= {low}, got {value}")
+    if args.warmup < 0:
+        raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
+    _cli_priors(args.prior, free)
+
+
+def run_cli(args, dataset, problem, fit_result, prog):
+    """The ``granfric fit --posterior`` part of the command: sample, warn, return the
+    result (``fitting._cli_fit`` prints and writes it)."""
+    from .cli import UsageError
+
+    priors = _cli_priors(args.prior, problem.free)
+    if "noise_scale" in priors and args.loss == "l2":
+        if all(c.sigma is not None for c in problem.curves):
+            raise UsageError(
+                f"{prog}: error: --prior noise_scale: every curve states its sigma and the "
+                "loss is l2, so the noise scale is fixed at 1"
+            )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PosteriorWarning)
+        result = sample_posterior(
+            dataset,
+            loss=args.loss,
+            priors=priors,
+            chains=args.chains,
+            samples=args.samples,
+            warmup=args.warmup,
+            seed=args.seed,
+            fit_result=fit_result,
+            problem=problem,
+            progress=not args.quiet,
+        )
+    for w in caught:
+        if issubclass(w.category, PosteriorWarning):
+            sys.stderr.write(f"{prog}: warning: {w.message}\n")
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return result

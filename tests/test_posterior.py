@@ -1,0 +1,184 @@
+"""Posterior sampling (fitting.sample_posterior) on data from the independent scipy reference.
+
+Data: tests/reference.py (no granfric code) at parameters away from the paper's, 1 %
+Gaussian noise, σ stated. Checks: the 95 % HDIs hold the true values and the posterior
+standard deviations agree with the Gauss–Newton errors (well-determined, near-linear
+problem: there the two must coincide); on slip-velocity curves alone, where F0 drops out of
+the slip dynamics, F0's posterior is its prior while α, b, F1 are tight. Runs are short (2
+chains), so the tolerances are set by their Monte-Carlo error (stated at each check).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import reference as ref
+
+import fitting
+from fitting._posterior import Prior, PosteriorWarning, parse_prior
+
+TRUE = dict(alpha=90.0, b=0.6, F0=0.35, F1=0.30, n=2.0)
+M, G, K = 0.0109, 9.81, 134.7
+FREE = ("alpha", "b", "F0", "F1")
+SHORT = dict(chains=2, samples=150, warmup=150, seed=3)
+
+
+def _write(path, curves):
+    path.mkdir()
+    lines = ['title = "posterior test data"', 'reference = "tests/reference.py"']
+    for name, kind, x, y, extra in curves:
+        np.savetxt(path / name, np.column_stack([x, y]), delimiter=",", fmt="%.12g")
+        lines += ["", "[[curves]]", f'file = "{name}"', f'kind = "{kind}"']
+        lines += [f"{key} = {float(value)!r}" for key, value in extra.items()]
+        lines += ['x_unit = "m/s"' if kind.endswith("_vs_V") else 'x_unit = "s"']
+        lines += [f'y_unit = "{dict(period_vs_V="s", amplitude_vs_V="m").get(kind, "m/s")}"']
+    (path / "dataset.toml").write_text("\n".join(lines) + "\n")
+    return fitting.load_dataset(path)
+
+
+def _slip_curves(rng):
+    out = []
+    for V in (5e-5, 3e-4):
+        t_onset = (TRUE["F0"] + TRUE["F1"]) * M * G / (K * V)
+        cyc = ref.reference_cycle(**TRUE, k=K, M=M, V=V)
+        tau = np.linspace(0.0, 1.1 * cyc["slip_duration"], 40)
+        v = ref.reference_trajectory(**TRUE, k=K, M=M, V=V, t=t_onset + tau)["v"]
+        sigma = 0.01 * np.ptp(v)
+        v = v + sigma * rng.standard_normal(v.size)
+        out.append((f"slip_{V:g}.csv", "slip_velocity", tau, v, dict(k=K, M=M, V=V, sigma=sigma)))
+    return out
+
+
+def _cycle_curves(rng):
+    V = np.geomspace(1e-5, 1.5e-3, 6)
+    cyc = [ref.reference_cycle(**TRUE, k=K, M=M, V=v) for v in V]
+    out = []
+    for kind, key in (("period_vs_V", "period"), ("amplitude_vs_V", "amplitude")):
+        y = np.array([c[key] for c in cyc])
+        noisy = y * (1 + 0.01 * rng.standard_normal(y.size))
+        # one σ per curve (the format's scalar sigma): 1 % of the smallest value
+        out.append((f"{kind}.csv", kind, V, noisy, dict(k=K, M=M, sigma=0.01 * y.min())))
+    return out
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory):
+    rng = np.random.default_rng(11)
+    ds = _write(tmp_path_factory.mktemp("post") / "full", _cycle_curves(rng) + _slip_curves(rng))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PosteriorWarning)
+        post = fitting.sample_posterior(ds, FREE, **SHORT)
+    return post, [str(w.message) for w in caught if w.category is PosteriorWarning]
+
+
+@pytest.fixture(scope="module")
+def kinematics(tmp_path_factory):
+    rng = np.random.default_rng(12)
+    ds = _write(tmp_path_factory.mktemp("post") / "kin", _slip_curves(rng))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PosteriorWarning)
+        post = fitting.sample_posterior(ds, FREE, **SHORT)
+    return post, [str(w.message) for w in caught if w.category is PosteriorWarning]
+
+
+def test_hdi_holds_truth_and_matches_gauss_newton(full):
+    post, _ = full
+    s, fit = post.summary, post.fit
+    assert not s["noise_scale_sampled"]  # σ stated, l2: s = 1, as Gauss–Newton's s² = 1
+    for name in FREE:
+        lo, hi = s["hdi_95"][name]
+        assert lo < TRUE[name] < hi, (name, lo, hi, TRUE[name])
+        gn = fit.stderr[name]
+        assert gn is not None
+        # Relative Monte-Carlo error of an sd from ess draws is ~1/sqrt(2 ess) (~5 % here);
+        # the prior (log-sd 1.1) is 50x wider than the data's and moves the width < 0.1 %.
+        assert 0.8 < s["sd"][name] / gn < 1.25, (name, s["sd"][name], gn)
+        # Mean within 0.3 Gauss–Newton errors of the least-squares optimum (MC error of a
+        # mean: sd/sqrt(ess) ~ 0.07 sd; the rest is the curvature of the model).
+        assert abs(s["mean"][name] - fit.params[name]) < 0.3 * gn, name
+
+
+def test_diagnostics_are_reported_and_warned(full):
+    post, caught = full
+    s = post.summary
+    assert s["draws"] == SHORT["chains"] * SHORT["samples"]
+    assert set(s) >= {"mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk", "divergences"}
+    assert post.warnings == caught  # every failed diagnostic was emitted, none hidden
+    for name in FREE:
+        if s["rhat"][name] > 1.01:
+            assert any(f"R-hat of {name}" in m for m in caught)
+        if s["ess_bulk"][name] < 100 * SHORT["chains"]:
+            assert any(f"effective draws of {name}" in m for m in caught)
+    assert (s["divergences"] > 0) == any("divergent" in m for m in caught)
+    assert post.idata.posterior["alpha"].shape == (SHORT["chains"], SHORT["samples"])
+    assert s["timings"]["leapfrog_per_draw"] >= 1
+
+
+def test_kinematics_only_F0_posterior_is_its_prior(kinematics):
+    post, _ = kinematics
+    s = post.summary
+    logF0 = np.log(np.asarray(post.idata.posterior["F0"]).ravel())
+    mu, sd = math.log(0.44), math.log(3.0)  # the default prior: lognormal(0.44, 3)
+    ess = s["ess_bulk"]["F0"]
+    # MC errors: mean sd/sqrt(ess), sd ~ sd/sqrt(2 ess); allowed 4 of them.
+    assert abs(logF0.mean() - mu) < 4 * sd / math.sqrt(ess), (logF0.mean(), mu, ess)
+    assert abs(logF0.std() / sd - 1) < 4 / math.sqrt(2 * ess), (logF0.std(), sd, ess)
+    assert s["prior_95"]["F0"] == pytest.approx([0.44 / 3**1.959964, 0.44 * 3**1.959964])
+    for name in ("alpha", "b", "F1"):
+        lo, hi = s["hdi_95"][name]
+        assert lo < TRUE[name] < hi, (name, lo, hi)
+        # tight: the data fix log p to a few per cent, against the prior's 1.1
+        assert np.log(np.asarray(post.idata.posterior[name])).std() < 0.1, name
+
+
+@pytest.mark.parametrize(
+    "text, kind, a, b",
+    [("lognormal(150, 3)", "lognormal", 150, 3), (" loguniform( 1e-2 ,2 ) ", "loguniform", 0.01, 2)],
+)
+def test_parse_prior(text, kind, a, b):
+    assert parse_prior(text) == Prior(kind, a, b)
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("__import__('os')", "expected kind"),
+        ("lognormal(150)", "two numbers"),
+        ("lognormal(1, x)", "must be numbers"),
+        ("cauchy(1, 2)", "unknown prior"),
+        ("lognormal(150, 0.5)", "factor > 1"),
+        ("uniform(3, 1)", "lo < hi"),
+    ],
+)
+def test_parse_prior_rejects(text, match):
+    with pytest.raises(ValueError, match=match):
+        parse_prior(text)
+
+
+@pytest.mark.parametrize(
+    "prior", [Prior("lognormal", 2.0, 3.0), Prior("uniform", 0.5, 4.0), Prior("normal", 1.0, 2.0)]
+)
+def test_prior_interval_matches_its_draws(prior):
+    draws = prior.sample(np.random.default_rng(0), 200_000)
+    lo, hi = prior.interval(0.95)
+    # binomial sd of a 2.5 % tail fraction from 2e5 draws: 3.5e-4
+    assert abs(np.mean(draws < lo) - 0.025) < 2e-3
+    assert abs(np.mean(draws > hi) - 0.025) < 2e-3
+
+
+def test_prior_logpdf_is_the_density_of_log_p():
+    """exp(logpdf(θ)), normalised on a grid, against the histogram of log(draws)."""
+    import jax.numpy as jnp
+
+    for prior in (Prior("lognormal", 2.0, 3.0), Prior("normal", 1.0, 2.0)):
+        theta = np.linspace(-6, 4, 2001)
+        dens = np.exp(np.asarray(prior.logpdf(jnp.asarray(theta))))
+        dens /= np.trapezoid(dens, theta)
+        logs = np.log(prior.sample(np.random.default_rng(1), 400_000))
+        hist, edges = np.histogram(logs, bins=50, range=(-3, 3), density=True)
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        frac = np.mean((logs > -3) & (logs < 3))
+        assert np.allclose(hist * frac, np.interp(mid, theta, dens), atol=0.02)
