@@ -29,6 +29,7 @@ _FIT_NAMES = {
     "PosteriorResult": "._posterior",
     "PosteriorWarning": "._posterior",
     "Prior": "._posterior",
+    "write_posterior": "._posterior",
 }
 
 

@@ -416,9 +416,7 @@ def sample_posterior(
     @jax.jit
     def run_chunk(states, keys, params):
         def one_chain(state, keys, step_size, imm):
-            kernel = blackjax.nuts(
-                logdensity, step_size, imm, max_num_doublings=max_doublings
-            ).step
+            kernel = blackjax.nuts(logdensity, step_size, imm, max_num_doublings=max_doublings).step
 
             def body(st, k):
                 st, info = kernel(k, st)
@@ -432,9 +430,7 @@ def sample_posterior(
 
             return jax.lax.scan(body, state, keys)
 
-        return jax.vmap(one_chain)(
-            states, keys, params["step_size"], params["inverse_mass_matrix"]
-        )
+        return jax.vmap(one_chain)(states, keys, params["step_size"], params["inverse_mass_matrix"])
 
     t_samp = time.monotonic()
     outs = []
@@ -478,11 +474,10 @@ def sample_posterior(
         flat = theta_draws.reshape(-1, theta_star.size)
         vals = np.array([problem.nuisance_values(t) for t in flat])
         posterior["nuisance"] = vals.reshape(chains, samples, -1)
+    az = _arviz()
     idata = az.from_dict(
         posterior=posterior,
-        sample_stats=dict(
-            diverging=diverging, n_steps=n_steps, acceptance_rate=accept, lp=lp
-        ),
+        sample_stats=dict(diverging=diverging, n_steps=n_steps, acceptance_rate=accept, lp=lp),
         coords={"nuisance_name": nuis_names} if nuis_names else None,
         dims={"nuisance": ["nuisance_name"]} if nuis_names else None,
         attrs=dict(
@@ -491,7 +486,6 @@ def sample_posterior(
             method=problem.method,
         ),
     )
-    az = _arviz()
     reported = list(free) + (["noise_scale"] if sample_noise else [])
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
     summary.update(
@@ -510,6 +504,7 @@ def sample_posterior(
         ),
         timings=dict(
             gradient_s=best,
+            step_size=[float(t) for t in np.asarray(params["step_size"])],
             leapfrog_per_draw=float(np.mean(n_steps)),
             warmup_s=t_warm,
             sampling_s=t_samp,
@@ -629,9 +624,7 @@ def plot_corner(result) -> bytes:
                 edges = np.linspace(lo - pad, hi + pad, 40)
                 ax.hist(v, bins=edges, density=True, color="C0", alpha=0.7, label="posterior")
                 pr = result.priors[a].sample(rng, 20000)
-                ax.hist(
-                    pr, bins=edges, density=True, histtype="step", color="C1", label="prior"
-                )
+                ax.hist(pr, bins=edges, density=True, histtype="step", color="C1", label="prior")
                 for t in result.summary["hdi_95"][a]:
                     ax.axvline(t, color="k", lw=0.8, ls="--")
                 ax.set_yticks([])

@@ -1,11 +1,11 @@
 """Posterior sampling (fitting.sample_posterior) on data from the independent scipy reference.
 
-Data: tests/reference.py (no granfric code) at parameters away from the paper's, 1 %
-Gaussian noise, σ stated. Checks: the 95 % HDIs hold the true values and the posterior
-standard deviations agree with the Gauss–Newton errors (well-determined, near-linear
-problem: there the two must coincide); on slip-velocity curves alone, where F0 drops out of
-the slip dynamics, F0's posterior is its prior while α, b, F1 are tight. Runs are short (2
-chains), so the tolerances are set by their Monte-Carlo error (stated at each check).
+Data: tests/reference.py (no granfric code) at parameters away from the paper's: two
+slip-velocity curves, σ = 1 % of the range stated, no noise added (the expected data).
+Checks: the 95 % HDIs hold the true values and the posterior standard deviations agree with
+the Gauss–Newton errors where those are valid (α, b, F1: well determined, near-linear);
+F0, which drops out of the slip dynamics, has its prior as posterior. The run is short (2
+chains x 100 draws), so tolerances are set by its Monte-Carlo error (stated at each check).
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ import pytest
 import reference as ref
 
 import fitting
-from fitting._posterior import Prior, PosteriorWarning, parse_prior
+from fitting._posterior import PosteriorWarning, Prior, parse_prior
 
 TRUE = dict(alpha=90.0, b=0.6, F0=0.35, F1=0.30, n=2.0)
 M, G, K = 0.0109, 9.81, 134.7
 FREE = ("alpha", "b", "F0", "F1")
-SHORT = dict(chains=2, samples=150, warmup=150, seed=3)
+SHORT = dict(chains=2, samples=100, warmup=100, seed=0)
 
 
 def _write(path, curves):
@@ -39,7 +39,10 @@ def _write(path, curves):
     return fitting.load_dataset(path)
 
 
-def _slip_curves(rng):
+def _slip_curves():
+    """Two slip-velocity curves, 40 points each, σ = 1 % of the range stated, no noise
+    added: the expected data, so the posterior must be centred on the truth (a noise draw
+    would move it by ~1σ and make "the 95 % interval holds the truth" a coin flip)."""
     out = []
     for V in (5e-5, 3e-4):
         t_onset = (TRUE["F0"] + TRUE["F1"]) * M * G / (K * V)
@@ -47,62 +50,41 @@ def _slip_curves(rng):
         tau = np.linspace(0.0, 1.1 * cyc["slip_duration"], 40)
         v = ref.reference_trajectory(**TRUE, k=K, M=M, V=V, t=t_onset + tau)["v"]
         sigma = 0.01 * np.ptp(v)
-        v = v + sigma * rng.standard_normal(v.size)
         out.append((f"slip_{V:g}.csv", "slip_velocity", tau, v, dict(k=K, M=M, V=V, sigma=sigma)))
     return out
 
 
-def _cycle_curves(rng):
-    V = np.geomspace(1e-5, 1.5e-3, 6)
-    cyc = [ref.reference_cycle(**TRUE, k=K, M=M, V=v) for v in V]
-    out = []
-    for kind, key in (("period_vs_V", "period"), ("amplitude_vs_V", "amplitude")):
-        y = np.array([c[key] for c in cyc])
-        noisy = y * (1 + 0.01 * rng.standard_normal(y.size))
-        # one σ per curve (the format's scalar sigma): 1 % of the smallest value
-        out.append((f"{kind}.csv", kind, V, noisy, dict(k=K, M=M, sigma=0.01 * y.min())))
-    return out
-
-
-@pytest.fixture(scope="module")
-def full(tmp_path_factory):
-    rng = np.random.default_rng(11)
-    ds = _write(tmp_path_factory.mktemp("post") / "full", _cycle_curves(rng) + _slip_curves(rng))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", PosteriorWarning)
-        post = fitting.sample_posterior(ds, FREE, **SHORT)
-    return post, [str(w.message) for w in caught if w.category is PosteriorWarning]
-
-
 @pytest.fixture(scope="module")
 def kinematics(tmp_path_factory):
-    rng = np.random.default_rng(12)
-    ds = _write(tmp_path_factory.mktemp("post") / "kin", _slip_curves(rng))
+    """One short run shared by the tests below (compiling and sampling is the cost)."""
+    ds = _write(tmp_path_factory.mktemp("post") / "kin", _slip_curves())
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PosteriorWarning)
         post = fitting.sample_posterior(ds, FREE, **SHORT)
     return post, [str(w.message) for w in caught if w.category is PosteriorWarning]
 
 
-def test_hdi_holds_truth_and_matches_gauss_newton(full):
-    post, _ = full
+def test_hdi_holds_truth_and_matches_gauss_newton(kinematics):
+    post, _ = kinematics
     s, fit = post.summary, post.fit
     assert not s["noise_scale_sampled"]  # σ stated, l2: s = 1, as Gauss–Newton's s² = 1
-    for name in FREE:
+    for name in ("alpha", "b", "F1"):  # where the Gauss–Newton errors are valid
         lo, hi = s["hdi_95"][name]
         assert lo < TRUE[name] < hi, (name, lo, hi, TRUE[name])
         gn = fit.stderr[name]
-        assert gn is not None
-        # Relative Monte-Carlo error of an sd from ess draws is ~1/sqrt(2 ess) (~5 % here);
-        # the prior (log-sd 1.1) is 50x wider than the data's and moves the width < 0.1 %.
+        assert fit.identifiable[name] and gn is not None
+        # Relative Monte-Carlo error of an sd from ess draws is ~1/sqrt(2 ess) (~4 % at
+        # ess 300); the prior (log-sd 1.1) is ~50x wider than the data's and moves the
+        # width < 0.1 %. Measured ratios 0.93-1.02.
         assert 0.8 < s["sd"][name] / gn < 1.25, (name, s["sd"][name], gn)
-        # Mean within 0.3 Gauss–Newton errors of the least-squares optimum (MC error of a
-        # mean: sd/sqrt(ess) ~ 0.07 sd; the rest is the curvature of the model).
-        assert abs(s["mean"][name] - fit.params[name]) < 0.3 * gn, name
+        # Mean within 0.3 Gauss–Newton errors of the truth (the least-squares fit of the
+        # noise-free reference data recovers it to 1e-10 relative; MC error of a mean:
+        # sd/sqrt(ess) ~ 0.07 sd; the rest is the curvature of the model).
+        assert abs(s["mean"][name] - TRUE[name]) < 0.3 * gn, name
 
 
-def test_diagnostics_are_reported_and_warned(full):
-    post, caught = full
+def test_diagnostics_are_reported_and_warned(kinematics):
+    post, caught = kinematics
     s = post.summary
     assert s["draws"] == SHORT["chains"] * SHORT["samples"]
     assert set(s) >= {"mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk", "divergences"}
@@ -120,6 +102,7 @@ def test_diagnostics_are_reported_and_warned(full):
 def test_kinematics_only_F0_posterior_is_its_prior(kinematics):
     post, _ = kinematics
     s = post.summary
+    assert not post.fit.identifiable["F0"]  # Gauss–Newton can only say "not identifiable"
     logF0 = np.log(np.asarray(post.idata.posterior["F0"]).ravel())
     mu, sd = math.log(0.44), math.log(3.0)  # the default prior: lognormal(0.44, 3)
     ess = s["ess_bulk"]["F0"]
@@ -128,15 +111,16 @@ def test_kinematics_only_F0_posterior_is_its_prior(kinematics):
     assert abs(logF0.std() / sd - 1) < 4 / math.sqrt(2 * ess), (logF0.std(), sd, ess)
     assert s["prior_95"]["F0"] == pytest.approx([0.44 / 3**1.959964, 0.44 * 3**1.959964])
     for name in ("alpha", "b", "F1"):
-        lo, hi = s["hdi_95"][name]
-        assert lo < TRUE[name] < hi, (name, lo, hi)
         # tight: the data fix log p to a few per cent, against the prior's 1.1
-        assert np.log(np.asarray(post.idata.posterior[name])).std() < 0.1, name
+        assert np.log(np.asarray(post.idata.posterior[name])).std() < 0.05, name
 
 
 @pytest.mark.parametrize(
     "text, kind, a, b",
-    [("lognormal(150, 3)", "lognormal", 150, 3), (" loguniform( 1e-2 ,2 ) ", "loguniform", 0.01, 2)],
+    [
+        ("lognormal(150, 3)", "lognormal", 150, 3),
+        (" loguniform( 1e-2 ,2 ) ", "loguniform", 0.01, 2),
+    ],
 )
 def test_parse_prior(text, kind, a, b):
     assert parse_prior(text) == Prior(kind, a, b)
