@@ -545,20 +545,22 @@ def _summarise(az, idata, names, prior, chains, samples):
         out["sd"][name] = float(v.std(ddof=1))
         out["hdi_95"][name] = [float(t) for t in np.asarray(hdi[name])]
         out["prior_95"][name] = [float(t) for t in prior[name].interval(0.95)]
-        out["rhat"][name] = float(rhat[name])
-        out["ess_bulk"][name] = float(ess[name])
+        out["rhat"][name] = _finite(float(rhat[name]))  # None with one chain
+        out["ess_bulk"][name] = _finite(float(ess[name]))
     out["draws"] = int(chains * samples)
     out["divergences"] = div
     messages = []
+    if chains < 2:
+        messages.append("one chain: R-hat cannot be computed; run --chains 2 or more")
     for name in names:
-        if not out["rhat"][name] <= RHAT_MAX:
+        if chains >= 2 and not (out["rhat"][name] or math.inf) <= RHAT_MAX:
             messages.append(
                 f"R-hat of {name} is {out['rhat'][name]:.3f} > {RHAT_MAX}: "
                 "the chains disagree; run longer (--warmup, --samples)"
             )
-        if not out["ess_bulk"][name] >= ESS_PER_CHAIN_MIN * chains:
+        if not (out["ess_bulk"][name] or 0.0) >= ESS_PER_CHAIN_MIN * chains:
             messages.append(
-                f"only {out['ess_bulk'][name]:.0f} effective draws of {name} "
+                f"only {out['ess_bulk'][name] or 0:.0f} effective draws of {name} "
                 f"(< {ESS_PER_CHAIN_MIN} per chain); run longer (--samples)"
             )
     if div:
@@ -567,6 +569,10 @@ def _summarise(az, idata, names, prior, chains, samples):
             "biased; more --warmup, or a tighter prior"
         )
     return out, messages
+
+
+def _finite(x):
+    return x if math.isfinite(x) else None
 
 
 class _Say:
@@ -666,8 +672,8 @@ def plot_traces(result) -> bytes:
             ax.plot(d, v[c, d], "x", color="r", ms=4)
         ax.set_ylabel(_label(name))
         ax.set_title(
-            f"{name}: R-hat {result.summary['rhat'][name]:.3f}, "
-            f"ess_bulk {result.summary['ess_bulk'][name]:.0f}",
+            f"{name}: R-hat {result.summary['rhat'][name] or math.nan:.3f}, "
+            f"ess_bulk {result.summary['ess_bulk'][name] or math.nan:.0f}",
             fontsize=8,
         )
     axes[-1, 0].set_xlabel("draw (after warmup)")
@@ -731,7 +737,7 @@ def summary_table(result) -> str:
             f"  {name:<12} {s['mean'][name]:11.5g} {s['sd'][name]:10.3g} "
             f"{'[' + format(h[0], '.4g') + ', ' + format(h[1], '.4g') + ']':>25} "
             f"{'[' + format(p[0], '.4g') + ', ' + format(p[1], '.4g') + ']':>25} "
-            f"{s['rhat'][name]:6.3f} {s['ess_bulk'][name]:6.0f}"
+            f"{s['rhat'][name] or math.nan:6.3f} {s['ess_bulk'][name] or math.nan:6.0f}"
         )
     return "\n".join(lines)
 

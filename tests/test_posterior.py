@@ -129,7 +129,8 @@ def test_parse_prior(text, kind, a, b):
 @pytest.mark.parametrize(
     "text, match",
     [
-        ("__import__('os')", "expected kind"),
+        ("__import__('os').system('ls')", "expected kind"),
+        ("__import__('os')", "two numbers"),
         ("lognormal(150)", "two numbers"),
         ("lognormal(1, x)", "must be numbers"),
         ("cauchy(1, 2)", "unknown prior"),
@@ -166,3 +167,23 @@ def test_prior_logpdf_is_the_density_of_log_p():
         mid = 0.5 * (edges[1:] + edges[:-1])
         frac = np.mean((logs > -3) & (logs < 3))
         assert np.allclose(hist * frac, np.interp(mid, theta, dens), atol=0.02)
+
+
+@pytest.mark.parametrize(
+    "flags, match",
+    [
+        (["--posterior", "--prior", "alpha=eval(1,2)"], "unknown prior"),
+        (["--posterior", "--prior", "alpha"], "expected name=dist"),
+        (["--posterior", "--prior", "gamma=lognormal(1,3)"], "not sampled"),
+        (["--posterior", "--chains", "0"], "--chains"),
+        (["--posterior", "--samples", "2"], "--samples"),
+        (["--loss", "student-t"], "needs --posterior"),
+    ],
+)
+def test_cli_bad_posterior_flags_exit_2(tmp_path, flags, match, capsys):
+    from fitting.cli import main
+
+    _write(tmp_path / "d", _slip_curves())
+    assert main(["fit", str(tmp_path / "d"), *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "error" in err and match in err, err
