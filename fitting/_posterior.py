@@ -561,7 +561,8 @@ def _summarise(az, idata, names, prior, chains, samples):
         if not (out["ess_bulk"][name] or 0.0) >= ESS_PER_CHAIN_MIN * chains:
             messages.append(
                 f"only {out['ess_bulk'][name] or 0:.0f} effective draws of {name} "
-                f"(< {ESS_PER_CHAIN_MIN} per chain); run longer (--samples)"
+                f"(want {ESS_PER_CHAIN_MIN} per chain, {ESS_PER_CHAIN_MIN * chains}); "
+                "run longer (--samples)"
             )
     if div:
         messages.append(
@@ -597,6 +598,20 @@ def _label(name):
     return f"{name} ({unit})" if unit else name
 
 
+def _prior_density(prior, p):
+    """Prior density of p (1/unit) at ``p``: exp(logpdf(log p))/p, normalised over the
+    prior's 99.99 % interval."""
+    lo, hi = prior.interval(0.9999)
+    grid = np.linspace(math.log(max(lo, 1e-300)), math.log(hi), 4001)
+    dens = np.exp(np.asarray(prior.logpdf(jnp.asarray(grid))))
+    norm = np.trapezoid(dens, grid)
+    p = np.asarray(p, float)
+    out = np.zeros_like(p)
+    pos = p > 0
+    out[pos] = np.exp(np.asarray(prior.logpdf(jnp.asarray(np.log(p[pos]))))) / p[pos] / norm
+    return out
+
+
 def plot_corner(result) -> bytes:
     """Corner plot (PNG bytes) of the reported parameters: histograms of each marginal with
     its prior density and 95 % HDI on the diagonal, pairwise draws below.
@@ -616,7 +631,6 @@ def plot_corner(result) -> bytes:
     draws = {n: np.asarray(post[n]).ravel() for n in names}
     k = len(names)
     fig, axes = plt.subplots(k, k, figsize=(2.3 * k + 0.6, 2.3 * k + 0.6), squeeze=False)
-    rng = np.random.default_rng(0)
     for i, a in enumerate(names):
         for j, b in enumerate(names):
             ax = axes[i, j]
@@ -629,8 +643,7 @@ def plot_corner(result) -> bytes:
                 pad = 0.1 * (hi - lo) or 0.1 * abs(lo) or 1.0
                 edges = np.linspace(lo - pad, hi + pad, 40)
                 ax.hist(v, bins=edges, density=True, color="C0", alpha=0.7, label="posterior")
-                pr = result.priors[a].sample(rng, 20000)
-                ax.hist(pr, bins=edges, density=True, histtype="step", color="C1", label="prior")
+                ax.plot(edges, _prior_density(result.priors[a], edges), color="C1", label="prior")
                 for t in result.summary["hdi_95"][a]:
                     ax.axvline(t, color="k", lw=0.8, ls="--")
                 ax.set_yticks([])
