@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -83,7 +84,13 @@ def main():
     report = json.loads(proc.stdout)
     post = report["posterior"]
     tm = post["timings"]
+    child = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = child.ru_utime + child.ru_stime
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
+    print(
+        f"CPU time of the run: {cpu:.0f} s (on a shared machine the wall time above includes "
+        "waiting for the cores; CPU time / 2 bounds the wall time on 2 idle cores from below)"
+    )
     print(
         f"whole process: granfric fit --posterior, {args.chains} chains x {args.samples} draws "
         f"(warmup {args.warmup}): {elapsed:.0f} s (requirement <= 600 s) "
