@@ -6,6 +6,8 @@ data can be checked without JAX; writing one (the importer) loads the model pack
 atomic writer, and with it JAX. The fit half (``fit``, ``FitProblem``, ``FitResult``;
 docs/fitting.md) imports granfric and JAX, lazily, on first use of those names. The
 slip-event catalogue of recordings (``catalogue_events``, docs/events.md) is numpy only too.
+Posterior sampling (``sample_posterior``: NUTS by blackjax, diagnostics by ArviZ) and the
+event-conditioned fit (``fit_events``) load lazily like the fit.
 """
 
 from ._data import CURVE_KINDS as CURVE_KINDS
@@ -32,6 +34,11 @@ _FIT_NAMES = {
     "EventFitResult": "._event_fit",
     "EventProblem": "._event_fit",
     "gauss_newton": "._uncertainty",
+    "sample_posterior": "._posterior",
+    "PosteriorResult": "._posterior",
+    "PosteriorWarning": "._posterior",
+    "Prior": "._posterior",
+    "write_posterior": "._posterior",
 }
 
 

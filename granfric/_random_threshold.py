@@ -38,13 +38,15 @@ from ._dimensionless import (
 from ._exact import (
     _FAILED,
     _RESTUCK,
-    _SAFE,
+    _SAFE_APPARATUS,
+    _SAFE_PARAMS,
     _STEADY,
     SolverOptions,
+    _sanitise,
     _slip,
     _slip_field,
 )
-from ._params import Apparatus, FrictionParams, in_graph_valid
+from ._params import Apparatus, FrictionParams
 from ._results import INVALID_INPUT, OK, SOLVER_FAILED, STATUSES, UNDETERMINED
 
 #: Status names of a slip event, indexed by ``SlipEvents.status``: the cycle's statuses and
@@ -126,15 +128,17 @@ class SlipEvents(eqx.Module):
         }
 
 
+#: Dimensionless stand-ins for an invalid event (the paper's Fig 2 case), as in _exact.
+_SAFE = to_dimensionless(_SAFE_PARAMS, _SAFE_APPARATUS)
+
+
 def _event_dimensionless(d: Dimensionless, F1_i) -> Dimensionless:
     return Dimensionless(a=d.a, b=d.b, alpha=d.alpha, F0=d.F0, F1=F1_i, n=d.n)
 
 
 @eqx.filter_jit
 def _events(params, apparatus, F1_i, opts):
-    valid_model = in_graph_valid(params, apparatus)
-    d = to_dimensionless(params, apparatus)
-    d = jax.tree.map(lambda x, safe: jnp.where(valid_model, x, safe), d, _SAFE)
+    valid_model, d, apparatus = _sanitise(params, apparatus)
     F1_i = jnp.asarray(F1_i, d.a.dtype)
     valid = valid_model & jnp.isfinite(F1_i) & (F1_i > 0)
     F1_safe = jnp.where(valid, F1_i, _SAFE.F1)
@@ -329,9 +333,7 @@ def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions):
 
 def _threshold_slip_force(params, apparatus, F_onset, tau, opts):
     """Force in M g at times τ (s, sorted) since the onset of a slip from rest at F_onset."""
-    valid = in_graph_valid(params, apparatus)
-    d = to_dimensionless(params, apparatus)
-    d = jax.tree.map(lambda x, safe: jnp.where(valid, x, safe), d, _SAFE)
+    valid, d, apparatus = _sanitise(params, apparatus)
     F1_i = F_onset - d.F0
     valid = valid & jnp.isfinite(F1_i) & (F1_i > 0)
     d = _event_dimensionless(d, jnp.where(valid, F1_i, _SAFE.F1))

@@ -1,0 +1,70 @@
+"""``granfric fit DATASET --posterior``: flags checked before any work, sampling, warnings."""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+from .._posterior import PosteriorWarning, Prior, parse_prior, sample_posterior
+from ._common import UsageError
+
+
+def _cli_priors(items, free) -> dict[str, Prior]:
+    priors = {}
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise ValueError(f"--prior {item!r}: expected name=dist(a, b)")
+        if name not in (*free, "noise_scale"):
+            raise ValueError(
+                f"--prior {item!r}: {name!r} is not sampled; expected one of "
+                f"{', '.join((*free, 'noise_scale'))}"
+            )
+        try:
+            priors[name] = parse_prior(text)
+        except ValueError as exc:
+            raise ValueError(f"--prior {name}: {exc}") from None
+    return priors
+
+
+def check_cli_args(args, free) -> None:
+    """Check the ``--posterior`` flags before any work (ValueError with a one-line reason)."""
+    for flag, value, low in (("chains", args.chains, 1), ("samples", args.samples, 4)):
+        if value < low:
+            raise ValueError(f"--{flag} must be >= {low}, got {value}")
+    if args.warmup < 0:
+        raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
+    _cli_priors(args.prior, free)
+
+
+def run_cli(args, dataset, problem, fit_result, prog):
+    """The ``granfric fit --posterior`` part of the command: sample, warn, return the
+    result (``fitting.cli.fit`` prints and writes it)."""
+    priors = _cli_priors(args.prior, problem.free)
+    if "noise_scale" in priors and args.loss == "l2":
+        if all(c.sigma is not None for c in problem.curves):
+            raise UsageError(
+                f"{prog}: error: --prior noise_scale: every curve states its sigma and the "
+                "loss is l2, so the noise scale is fixed at 1"
+            )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PosteriorWarning)
+        result = sample_posterior(
+            dataset,
+            loss=args.loss,
+            priors=priors,
+            chains=args.chains,
+            samples=args.samples,
+            warmup=args.warmup,
+            seed=args.seed,
+            fit_result=fit_result,
+            problem=problem,
+            progress=not args.quiet,
+        )
+    for w in caught:
+        if issubclass(w.category, PosteriorWarning):
+            sys.stderr.write(f"{prog}: warning: {w.message}\n")
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return result
