@@ -22,6 +22,7 @@ instead of NaN, with zero gradient.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 from collections.abc import Mapping, Sequence
 
@@ -31,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import granfric as gf
+from granfric import _exported as gf_exported
 from granfric._params import paper_params_dict
 
 from ._data import Dataset
@@ -261,18 +263,67 @@ class FitProblem:
         def residuals(theta, huber_scale, nuis_start, nuis_unit):
             return huber_residual(flat(raw(theta, xs, nuis_start, nuis_unit)), huber_scale)
 
-        def value_and_jac(theta, huber_scale, nuis_start, nuis_unit):
+        def model(theta, nuis_start, nuis_unit, huber_scale, with_jacobian):
+            """(r, J, blocks) at the data x: J = ∂r/∂θ (forward mode) when ``with_jacobian``,
+            else zeros. One program for both, so a process traces, compiles (and, with the
+            cache on, stores) one executable; the branch not taken does not run."""
+
             def f(th):
-                r = residuals(th, huber_scale, nuis_start, nuis_unit)
-                return r, r
+                out = raw(th, xs, nuis_start, nuis_unit)
+                r = huber_residual(flat(out), huber_scale)
+                return r, (r, out)
 
-            J, r = jax.jacfwd(f, has_aux=True)(theta)
-            return r, J
+            def value_and_jacobian(th):
+                J, (r, out) = jax.jacfwd(f, has_aux=True)(th)
+                return r, J, out
 
-        self._raw = jax.jit(raw)
-        self._value_and_jac = jax.jit(value_and_jac)
+            def value(th):
+                r, (_, out) = f(th)
+                return r, jnp.zeros((r.size, th.size), r.dtype), out
+
+            return jax.lax.cond(with_jacobian, value_and_jacobian, value, theta)
+
+        args = (
+            jnp.asarray(self.theta0, jnp.float64),
+            self._nuis_start,
+            self._nuis_unit,
+            jnp.asarray(math.inf, jnp.float64),
+            jnp.asarray(False),
+        )
+        self._model = gf_exported.exported_jit(model, args, self._program_key(), "fit-model")
+        self._raw = None  # built on first use: model values at x other than the data's
+        self._raw_traceable = raw
         self._residuals_traceable = residuals
         self._xs = xs
+
+    def _program_key(self) -> str:
+        """Everything the traced model depends on besides the code: the curves (content and
+        shapes), g, the free parameters, the fixed values, the method and its settings."""
+        digest = hashlib.sha256()
+        for c in self.curves:
+            fields = (
+                [(f.name, getattr(c, f.name)) for f in dataclasses.fields(c)]
+                if dataclasses.is_dataclass(c)
+                else sorted(vars(c).items())
+            )
+            for name, value in fields:
+                if isinstance(value, np.ndarray):
+                    digest.update(f"{name}:{value.dtype}:{value.shape}:".encode())
+                    digest.update(np.ascontiguousarray(value).tobytes())
+                else:
+                    digest.update(f"{name}={value!r};".encode())
+        settings = (self.g, self.free, sorted(self.start.items()), self.method, self.smoothing)
+        digest.update(repr(settings).encode())
+        return digest.hexdigest()
+
+    def _call_model(self, theta, huber_scale, with_jacobian):
+        return self._model(
+            jnp.asarray(theta, jnp.float64),
+            self._nuis_start,
+            self._nuis_unit,
+            jnp.asarray(huber_scale, jnp.float64),
+            jnp.asarray(bool(with_jacobian)),
+        )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, theta, xs=None) -> dict:
@@ -282,8 +333,13 @@ class FitProblem:
         ``xs``: one array per family (its ``xs`` shape), the x at which model values are
         wanted; default the data x.
         """
-        xs = self._xs if xs is None else tuple(jnp.asarray(x) for x in xs)
-        out = self._raw(jnp.asarray(theta), xs, self._nuis_start, self._nuis_unit)
+        if xs is None:
+            out = self._call_model(theta, math.inf, False)[2]
+        else:
+            if self._raw is None:
+                self._raw = jax.jit(self._raw_traceable)
+            xs = tuple(jnp.asarray(x) for x in xs)
+            out = self._raw(jnp.asarray(theta), xs, self._nuis_start, self._nuis_unit)
         return {name: {k: np.asarray(v) for k, v in block.items()} for name, block in out.items()}
 
     def _flat(self, out) -> np.ndarray:
@@ -308,9 +364,7 @@ class FitProblem:
     def value_and_jacobian(self, theta, huber_scale=None):
         """(r, J): weighted residuals and their Jacobian ∂r/∂θ (forward mode), numpy."""
         scale = math.inf if huber_scale is None else float(huber_scale)
-        r, J = self._value_and_jac(
-            jnp.asarray(theta), jnp.asarray(scale), self._nuis_start, self._nuis_unit
-        )
+        r, J, _ = self._call_model(theta, scale, True)
         r, J = np.asarray(r), np.asarray(J)
         # The solvers' derivative checks are off (granfric._checks): a non-finite derivative
         # arrives here as NaN or inf, and is refused with the parameters it occurred at.

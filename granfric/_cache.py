@@ -19,6 +19,10 @@ MAX_CACHE_BYTES = 1024**3
 
 _MAGIC = b"granfric-xla-cache-1\n"
 _SUFFIX = "-granfric"
+#: Subdirectory of the cache directory holding serialized traced functions (``jax.export``).
+EXPORT_SUBDIR = "exported"
+
+_active_dir: Path | None = None  # the directory enable_compilation_cache installed, if any
 
 
 def _digest(key: str, payload: bytes) -> bytes:
@@ -168,4 +172,11 @@ def enable_compilation_cache(path: str | os.PathLike | None = None) -> Path | No
         return None
     directory = directory.resolve()
     _install(directory)
+    global _active_dir
+    _active_dir = directory
     return directory
+
+
+def active_cache_dir() -> Path | None:
+    """The directory :func:`enable_compilation_cache` last installed, or None (cache off)."""
+    return _active_dir
