@@ -3,8 +3,10 @@
 1. Whole process: ``granfric fit data/synthetic --json`` in a subprocess, all four
    parameters free (import, load, compile, fit, uncertainty), three times: without the
    compilation cache (``GRANFRIC_NO_CACHE=1``), with an empty cache (cold: compiles and
-   stores) and again with that cache (warm: loads the executables). Requirements: cold
-   <= 25 s, warm <= 8 s and <= 0.35x cold, on 2 cores. The cache's size is printed.
+   stores the executables and the serialized model) and again with that cache (warm: loads
+   both, neither tracing nor compiling). Requirements: cold <= 25 s, warm <= 8 s and
+   <= 0.35x cold, on 2 cores, each printed with PASS/FAIL and the load average (timings on
+   a loaded machine are not the requirement's). The cache's size is printed.
 2. Value and gradient of the loss against the loss alone, after compilation,
    requirement <= 5x. The gradient is Jᵀr from the forward-mode Jacobian (the solvers run
    with diffrax.ForwardMode); reverse mode through the exact solver was measured ~24x the
@@ -105,6 +107,7 @@ def main():
         runs["warm cache"] = bench_process(args.dataset, cache)
         size = _size_mb(cache)
         n_files = len(list(cache.glob("*-granfric")))
+        n_exported = len(list((cache / "exported").glob("*-granfric")))
     cold, warm = runs["cold cache"][0], runs["warm cache"][0]
     requirement = {
         "no cache": ("", None),
@@ -119,7 +122,11 @@ def main():
         req, ok = requirement[name]
         verdict = "" if ok is None else ("PASS" if ok else "FAIL")
         print(f"  {name:<10} {elapsed:6.1f} s  {req} {verdict}")
-    print(f"  warm / cold {warm / cold:.2f}; cache {size:.1f} MB in {n_files} entries")
+    ratio = warm / cold
+    print(
+        f"  warm / cold {ratio:.2f} (target <= 0.35) {'PASS' if ratio <= 0.35 else 'FAIL'}; "
+        f"cache {size:.1f} MB: {n_files} executables, {n_exported} serialized functions"
+    )
     report = runs["warm cache"][1]
     assert report["params"] == runs["cold cache"][1]["params"], "cached run fitted differently"
     paper = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22)

@@ -18,7 +18,6 @@ from collections.abc import Mapping, Sequence
 
 import jax.numpy as jnp
 import numpy as np
-import optax
 import optimistix as optx
 
 from granfric._progress import progress_bar
@@ -131,8 +130,8 @@ class _Progress:
 
 
 # ---------------------------------------------------------------------- optimisers
-# Both optimisers run on the host, calling the problem's two compiled functions (value;
-# value and forward-mode Jacobian). Handing the model to optimistix or to optax's line
+# Both optimisers run on the host, calling the problem's one compiled model (the value, or
+# the value and its forward-mode Jacobian, chosen at run time). Handing the model to optimistix or to optax's line
 # search instead would trace it into their own compiled loops (or, behind a
 # jax.pure_callback, recompile it inside the callback): a second model compilation, about
 # 10–20 s on 2 cores, a third of a whole fit's time budget (docs/fitting.md). The
@@ -199,6 +198,7 @@ def _run_adam_lbfgs(
     a backtracking Armijo line search) on ½‖r‖², the gradient Jᵀr from the forward-mode
     Jacobian. Converged when ‖∇‖∞ <= gtol (1 + loss), or a step changes θ by less than
     1e-10 relative and the loss by less than 1e-14 relative."""
+    import optax  # only this optimiser uses it; not imported for every ``granfric fit``
 
     def value_and_grad(y):
         r, J = problem.value_and_jacobian(y, scale)
