@@ -97,6 +97,21 @@ def test_damaged_or_stale_entry_is_traced_again(cache_dir, damage):
     assert calls3 == []
 
 
+def test_concurrent_writers_leave_one_good_entry(cache_dir):
+    from concurrent.futures import ThreadPoolExecutor
+
+    fns = [_counted()[0] for _ in range(4)]
+    with ThreadPoolExecutor(4) as pool:
+        loaded = list(pool.map(lambda fn: _exported.exported_jit(fn, ARGS, "key-c", "t"), fns))
+    for fn in loaded:
+        _check(fn(*ARGS))
+    assert len(_exported.export_entries(cache_dir)) == 1
+    assert not list((cache_dir / "exported").glob("*.tmp"))
+    fn, calls = _counted()
+    _check(_exported.exported_jit(fn, ARGS, "key-c", "t")(*ARGS))
+    assert calls == []
+
+
 def test_cache_off_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(_cache, "_active_dir", None)
     fn, calls = _counted()
