@@ -131,11 +131,12 @@ class _Progress:
 
 # ---------------------------------------------------------------------- optimisers
 # Both optimisers run on the host, calling the problem's one compiled model (the value, or
-# the value and its forward-mode Jacobian, chosen at run time). Handing the model to optimistix or to optax's line
-# search instead would trace it into their own compiled loops (or, behind a
-# jax.pure_callback, recompile it inside the callback): a second model compilation, about
-# 10–20 s on 2 cores, a third of a whole fit's time budget (docs/fitting.md). The
-# iterations themselves are a 12-column least-squares problem, cheap in numpy.
+# the value and its forward-mode Jacobian, chosen at run time). Handing the model to
+# optimistix or to optax's line search instead would trace it into their own compiled loops
+# (or, behind a jax.pure_callback, recompile it inside the callback): a second model
+# compilation, about 10–20 s on 2 cores, a third of a whole fit's time budget
+# (docs/fitting.md). The iterations themselves are a 12-column least-squares problem, cheap
+# in numpy.
 
 
 def _run_lm(problem, theta, scale, max_steps, progress, label):
