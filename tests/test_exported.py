@@ -160,12 +160,11 @@ def test_fit_through_serialized_model_equals_plain_jit_fit(small_dataset, cache_
     monkeypatch.undo()
     a = fitting.fit(small_dataset, free, problem=plain)
     b = fitting.fit(small_dataset, free, problem=loaded)
+    # The serialized program is the traced one, compiled by the same XLA: measured
+    # bit-identical, so compared exactly (a difference would mean another program ran).
     assert a.converged and b.converged and a.iterations == b.iterations
-    for name in free:
-        np.testing.assert_allclose(b.params[name], a.params[name], rtol=1e-12, err_msg=name)
-        np.testing.assert_allclose(b.stderr[name], a.stderr[name], rtol=1e-9, err_msg=name)
-    np.testing.assert_allclose(b.loss, a.loss, rtol=1e-12)
+    assert b.params == a.params and b.stderr == a.stderr and b.loss == a.loss
     r_a, J_a = plain.value_and_jacobian(a.theta)
     r_b, J_b = loaded.value_and_jacobian(a.theta)
-    np.testing.assert_allclose(r_b, r_a, rtol=1e-13, atol=1e-13)
-    np.testing.assert_allclose(J_b, J_a, rtol=1e-12, atol=1e-12 * np.max(np.abs(J_a)))
+    np.testing.assert_array_equal(r_b, r_a)
+    np.testing.assert_array_equal(J_b, J_a)
