@@ -330,7 +330,7 @@ def test_cli_out_and_refusal_to_overwrite(cli_dataset, tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
     code, _, err = run_cli(["events", str(cli_dataset), "--out", str(blocker / "sub")], capsys)
-    assert code == 2 and "cannot create" in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and "is a file, not a folder" in err and len(err.strip().splitlines()) == 1
 
 
 def test_cli_to_dataset_is_a_dataset_fit_reads(cli_dataset, tmp_path, capsys):

@@ -3,9 +3,9 @@ one line naming the path and why, exit status 2."""
 
 import os
 
-import fitting._cli_sweep as cli_sweep
 import pytest
 
+import fitting.cli.sweep as cli_sweep
 from fitting.cli import UsageError, main
 from fitting.cli._common import check_output_path
 
