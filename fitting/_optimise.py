@@ -407,6 +407,14 @@ def fit(
         free=list(problem.free),
         max_steps=max_steps,
     )
+    curves = problem.curve_summaries(theta)
+    # A fit whose loss, gradient or misfit is not finite has not converged, whatever the
+    # optimiser's stopping rule said.
+    finite = math.isfinite(value) and math.isfinite(grad_norm)
+    finite = finite and all(
+        c.get(key) is None or math.isfinite(c[key]) for c in curves for key in ("rms", "rms_weighted")
+    )
+    converged = bool(converged and finite)
     return FitResult(
         params=params,
         free=tuple(problem.free),
@@ -419,7 +427,7 @@ def fit(
         grad_norm=grad_norm,
         rel_step=rel_step,
         n_points=problem.n_points,
-        curves=problem.curve_summaries(theta),
+        curves=curves,
         nuisances=nuisances,
         uncertainty=unc,
         settings=settings,

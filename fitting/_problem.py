@@ -46,6 +46,32 @@ def _rows(tree, start, stop):
     return jax.tree.map(lambda a: a[start:stop], tree)
 
 
+#: |F/(M g)| beyond which a force or deflection series is refused: no friction force is a
+#: thousand plate weights (the same bound as the event catalogue and the event fit).
+ABSURD_FORCE = 1e3
+
+
+def _check_values(curve, g):
+    """Refuse non-finite values, and force or deflection series with absurd forces, before
+    anything is fitted: such data gives non-finite residuals, not a fit."""
+    x, y = np.asarray(curve.x, float), np.asarray(curve.y, float)
+    bad = ~(np.isfinite(x) & np.isfinite(y))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(
+            f"{curve.file}: point {i} is (x, y) = ({x[i]!r}, {y[i]!r}): expected finite values"
+        )
+    if curve.kind in ("force_series", "deflection_series"):
+        F = y if curve.kind == "force_series" else curve.k * y / (curve.M * g)
+        big = ~(np.abs(F) <= ABSURD_FORCE)
+        if big.any():
+            i = int(np.argmax(big))
+            raise ValueError(
+                f"{curve.file}: force F/(M g) = {F[i]:.6g} at t = {x[i]:.6g} s is absurd for "
+                f"friction (expected |F/(M g)| <= {ABSURD_FORCE:g}); check the units"
+            )
+
+
 class FitProblem:
     """A dataset, a choice of free parameters and a method, as one residual function of θ.
 
@@ -102,6 +128,8 @@ class FitProblem:
         self.curves = tuple(dataset.curves)
         if not self.curves:
             raise ValueError("the dataset has no curves to fit")
+        for c in self.curves:
+            _check_values(c, self.g)
         self._build_families()
         self._nuis_start = np.zeros(len(self.nuisances) + 1)
         self._nuis_unit = np.zeros(len(self.nuisances) + 1)

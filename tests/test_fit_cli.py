@@ -178,3 +178,43 @@ def test_gauss_newton_flags_null_direction():
     assert out["identifiable"] == {"a": True, "b": False, "c": False, "d": False}
     assert out["stderr"]["b"] is None and out["stderr"]["d"] is None
     assert out["stderr"]["a"] > 0
+
+
+def _force_series_dir(path, t, F):
+    path.mkdir()
+    rows = "\n".join(f"{float(a)!r},{float(b)!r}" for a, b in zip(t, F, strict=True))
+    (path / "rec.csv").write_text("t_s,F_over_Mg\n" + rows + "\n")
+    (path / "dataset.toml").write_text(
+        'title = "x"\nreference = "x"\n[[curves]]\nfile = "rec.csv"\nkind = "force_series"\n'
+        'x_unit = "s"\ny_unit = "1"\nk = 168\nM = 0.0307\nV = 1e-4\n'
+    )
+    return path
+
+
+@pytest.mark.parametrize("events", [False, True])
+def test_cli_absurd_force_series_is_refused(tmp_path, capsys, events):
+    # Issue 8: a curve of ±1e300 used to give "converged True" with rms inf.
+    t = np.arange(200) / 2000.0
+    F = np.where(np.arange(200) % 2 == 1, 1e300, -1e300)
+    path = _force_series_dir(tmp_path / "absurd", t, F)
+    assert main(["fit", str(path), *(["--events"] if events else [])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "absurd" in err and "1e+300" in err
+
+
+@pytest.mark.parametrize(
+    "kind, needle",
+    [("flat", "no slip event"), ("nan", "non-finite"), ("nan-row", "gap")],
+)
+def test_cli_events_bad_recording_one_line_error(tmp_path, capsys, kind, needle):
+    t = np.arange(4000) / 2000.0
+    F = np.full(t.size, 0.3)
+    if kind == "nan":
+        F[1000:1010] = np.nan
+    if kind == "nan-row":  # a gap in the timestamps
+        t, F = np.delete(t, np.arange(1000, 1200)), np.delete(F, np.arange(1000, 1200))
+    path = _force_series_dir(tmp_path / kind, t, F)
+    assert main(["fit", str(path), "--events", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert needle in err.lower(), err
