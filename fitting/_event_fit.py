@@ -12,8 +12,10 @@ ramps on both sides are part of the model). Parameters:
 
 - shared by every event of every recording: log α, log b, log F0 (the free ones; n and
   the others fixed);
-- per event (nuisances): log F1_i and the onset shift δt_i (in units of the recording's
-  √(M/k)). F_onset = F0 + F1_i is pinned by the recorded force at the onset; given it, the
+- per event (nuisances): log F1_i and the onset shift δt_i = D_i tanh(u_i), bounded by
+  the window margin D_i = ``WINDOW_MARGIN`` × the catalogued slip duration (a larger shift
+  would put the model's onset outside the window, where nothing pins it) and started at
+  the catalogued onset (u_i = 0). F_onset = F0 + F1_i is pinned by the recorded force at the onset; given it, the
   event's size (how far the force falls, F_onset − F_restick ≈ 2 F1_i) pins F1_i, so F0 is
   identifiable from the event sizes. F1_i is parametrised by its logarithm so that no
   step of the optimiser can make a threshold fall below F0.
@@ -154,7 +156,9 @@ def noise_scale(F) -> float:
 class EventProblem:
     """The slips of one or more recordings as one residual function of θ.
 
-    θ = [log p for the free shared parameters] + [log F1_i, δt_i/t0 for each event].
+    θ = [log p for the free shared parameters] + [log F1_i, u_i for each event], the
+    onset shift δt_i = D_i tanh(u_i) with D_i = ``WINDOW_MARGIN`` × catalogued slip
+    duration.
 
     Args:
         recordings: sequence of recordings (see :func:`as_recording`).
@@ -163,9 +167,13 @@ class EventProblem:
         free: shared parameters to fit (from alpha, b, F0, n).
         init: start (and fixed) values of alpha, b, F0, n.
         g: gravity for recordings that do not state it.
+        pad_to: pad every window to at least this many samples (problems of one shape
+            share one compilation).
     """
 
-    def __init__(self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81):
+    def __init__(
+        self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81, pad_to=None
+    ):
         recs = [as_recording(r, g=g) for r in recordings]
         events = list(events)
         if len(events) != len(recs):
@@ -203,6 +211,8 @@ class EventProblem:
         self.skipped = skipped
         E = len(rows)
         K = max(hi - lo for _, _, lo, hi, *_ in rows)
+        if pad_to is not None:
+            K = max(K, int(pad_to))
         self.n_events, self.K = E, K
         self.event_recording = np.array([r[0] for r in rows], int)
         self.event_index = np.array([r[1] for r in rows], int)
@@ -224,6 +234,7 @@ class EventProblem:
         }
         self.app = app
         self.t0 = np.sqrt(app["M"] / app["k"])
+        self.shift_max = WINDOW_MARGIN * (self.t_restick0 - self.t_onset0)
         self.n_points = int(self.mask.sum())
 
         # Start: α, b from the paper's dimensionless values on the first recording's rig,
@@ -266,7 +277,7 @@ class EventProblem:
             tau_mask=jnp.asarray(self.mask),
             weight=jnp.asarray(self.weight),
             app={key: jnp.asarray(v) for key, v in self.app.items()},
-            t0=jnp.asarray(self.t0),
+            shift_max=jnp.asarray(self.shift_max),
             start=jnp.asarray([self.start[n] for n in EVENT_PARAM_NAMES]),
         )
 
@@ -286,7 +297,7 @@ class EventProblem:
             a["tau_mask"],
             a["weight"],
             a["app"],
-            a["t0"],
+            a["shift_max"],
             a["start"],
             free=self.free,
         )
@@ -318,12 +329,12 @@ class EventProblem:
         return dict(
             F1_i=F1_i,
             F_onset=self.shared_values(theta)["F0"] + F1_i,
-            t_onset=self.t_onset0 + e[:, 1] * self.t0,
+            t_onset=self.t_onset0 + self.shift_max * np.tanh(e[:, 1]),
         )
 
 
 @functools.partial(jax.jit, static_argnames=("free",))
-def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
+def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free):
     """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
     events, in one compiled function (module level: problems of one shape share it). A
     trial step pays for the Jacobian too, cheaper than a second compilation of the model
@@ -337,19 +348,19 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
             values[name] = jnp.exp(g[j])
         return values
 
-    def event_model(ge, k, M, V, grav, t0_e, tau_e):
+    def event_model(ge, k, M, V, grav, shift_e, tau_e):
         v = shared_params(ge[:nf])
         p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
         a = gf.Apparatus(k=k, M=M, V=V, g=grav)
         F_on = v["F0"] + jnp.exp(ge[nf])
-        return _threshold_slip_force(p, a, F_on, tau_e - ge[nf + 1] * t0_e, opts)
+        return _threshold_slip_force(p, a, F_on, tau_e - shift_e * jnp.tanh(ge[nf + 1]), opts)
 
     g = theta[:nf]
     e = theta[nf:].reshape(-1, 2)
 
-    def one(e_i, k, M, V, grav, t0_e, tau_e, y_e, mask_e, w_e):
+    def one(e_i, k, M, V, grav, shift_e, tau_e, y_e, mask_e, w_e):
         def f(ge):
-            F, T, status = event_model(ge, k, M, V, grav, t0_e, tau_e)
+            F, T, status = event_model(ge, k, M, V, grav, shift_e, tau_e)
             ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
             r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
             r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
@@ -359,7 +370,9 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
         J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
         return r, J[:, :nf], J[:, nf:], ok, F, T
 
-    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], t0, tau, y, mask, weight)
+    return jax.vmap(one)(
+        e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight
+    )
 
 
 # ---------------------------------------------------------------------- optimiser
