@@ -718,21 +718,54 @@ def fit_events(
 
 
 # ---------------------------------------------------------------------- datasets, figures
-def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
+def select_events(n: int, max_events: int | None, seed: int, index: int) -> np.ndarray:
+    """Indices (in time order) of at most ``max_events`` of ``n`` events: all of them if
+    there are no more, else a draw without replacement by
+    ``numpy.random.default_rng(seed + index)`` (``index``: the recording's position in its
+    dataset, so each recording gets its own reproducible draw)."""
+    if max_events is None or n <= max_events:
+        return np.arange(n)
+    if max_events < 1:
+        raise ValueError(f"max_events must be >= 1, got {max_events}")
+    rng = np.random.default_rng(seed + index)
+    return np.sort(rng.choice(n, size=max_events, replace=False))
+
+
+def dataset_recordings(
+    dataset,
+    *,
+    quality: str = "ok",
+    progress: bool = False,
+    curves: Sequence[str] | None = None,
+    max_events: int | None = None,
+    seed: int = 0,
+):
     """Recordings and catalogued events of every force or deflection series of a dataset.
 
     Each series is catalogued by :func:`fitting.catalogue_events`; events whose quality is
     not ``quality`` ("ok": the onset and re-stick were found on real stick ramps) are left
-    out (pass ``quality=None`` to keep every complete event).
+    out (pass ``quality=None`` to keep every complete event). ``curves`` restricts to the
+    named files; ``max_events`` keeps at most that many events per recording, chosen by
+    :func:`select_events` with ``seed`` (the cost of a fit grows with events × the longest
+    window).
 
     Returns:
         (recordings, events, catalogues): lists, one entry per series with events.
     """
     from ._recordings._catalogue import catalogue_events
 
+    if curves is not None:
+        known = [c.file for c in dataset.curves]
+        missing = [name for name in curves if name not in known]
+        if missing:
+            raise ValueError(
+                f"no curve {missing[0]!r} in the dataset; its curves: {', '.join(known)}"
+            )
     recordings, events, catalogues = [], [], []
-    for curve in dataset.curves:
+    for index, curve in enumerate(dataset.curves):
         if curve.kind not in ("force_series", "deflection_series"):
+            continue
+        if curves is not None and curve.file not in curves:
             continue
         cat = catalogue_events(curve, g=dataset.g)
         if progress:
@@ -743,6 +776,9 @@ def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
             keep = np.asarray(ev["quality"]) == quality
         if not keep.any():
             continue
+        chosen = np.flatnonzero(keep)[select_events(int(keep.sum()), max_events, seed, index)]
+        keep = np.zeros(len(cat), bool)
+        keep[chosen] = True
         F = curve.y if curve.kind == "force_series" else curve.k * curve.y / (curve.M * dataset.g)
         recordings.append(
             Recording(t=curve.x, F=F, k=curve.k, M=curve.M, V=curve.V, g=dataset.g, name=curve.file)

@@ -218,3 +218,29 @@ def test_cli_events_bad_recording_one_line_error(tmp_path, capsys, kind, needle)
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
     assert needle in err.lower(), err
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--max-events", "5"], "--max-events needs --events"),
+        (["--curve", "rec.csv"], "--curve needs --events"),
+        (["--events", "--max-events", "0"], "expected >= 1"),
+        (["--events", "--curve", "other.csv"], "no curve 'other.csv'"),
+    ],
+)
+def test_cli_event_selection_flags(tmp_path, capsys, flags, needle):
+    t = np.arange(400) / 2000.0
+    path = _force_series_dir(tmp_path / "rec", t, 0.3 + 0.01 * np.sin(40 * t))
+    assert main(["fit", str(path), "--quiet", *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err, err
+
+
+def test_select_events_is_seeded_and_in_time_order():
+    from fitting._event_fit import select_events
+
+    a, b = select_events(100, 10, 3, 1), select_events(100, 10, 3, 1)
+    assert np.array_equal(a, b) and a.size == 10 and np.all(np.diff(a) > 0)
+    assert not np.array_equal(a, select_events(100, 10, 3, 2))  # each recording its own draw
+    assert np.array_equal(select_events(7, 10, 3, 1), np.arange(7))

@@ -36,12 +36,20 @@ def run_cli(args, prog: str = "granfric fit") -> int:
             init[name.strip()] = float(value)
         except ValueError:
             raise UsageError(f"{prog}: error: --init {item!r}: expected name=number") from None
+    if args.max_events is not None and args.max_events < 1:
+        raise UsageError(f"{prog}: error: --max-events {args.max_events}: expected >= 1")
     out = Path(args.out) if args.out else None
     if out is not None:
         check_output_path(out, force=args.force, prog=prog, folder=True, empty=True)
     try:
         dataset = load_dataset(args.dataset)
-        recs, evs, _ = dataset_recordings(dataset, progress=not args.quiet)
+        recs, evs, _ = dataset_recordings(
+            dataset,
+            progress=not args.quiet,
+            curves=args.curve or None,
+            max_events=args.max_events,
+            seed=args.seed,
+        )
         problem = EventProblem(recs, evs, names, init, g=dataset.g)
     except (DatasetError, ValueError) as exc:
         raise UsageError(f"{prog}: error: {str(exc).splitlines()[0]}") from None

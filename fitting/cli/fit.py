@@ -38,6 +38,20 @@ def add_parser(sub) -> None:
         help="event-conditioned fit of force/deflection recordings: alpha, b, F0 shared, each "
         "catalogued slip from its own threshold (fitting.fit_events)",
     )
+    p.add_argument(
+        "--max-events",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --events: at most N events per recording, a draw seeded by --seed",
+    )
+    p.add_argument(
+        "--curve",
+        action="append",
+        default=None,
+        metavar="FILE",
+        help="with --events: fit only this recording (repeatable)",
+    )
     p.add_argument("--starts", type=int, default=1, help="number of starts (best kept)")
     p.add_argument(
         "--seed",
@@ -119,6 +133,9 @@ def run(args) -> int:
         from ._fit_events import run_cli
 
         return run_cli(args, _PROG)
+    for flag, value in (("--max-events", args.max_events), ("--curve", args.curve)):
+        if value is not None:
+            raise UsageError(f"{_PROG}: error: {flag} needs --events")
     args.loss = args.loss or "l2"
     free = _parse_free(args.free)
     init = _parse_init(args.init)
