@@ -256,6 +256,8 @@ def main(argv=None):
     ap.add_argument("--max-steps", type=int, default=60, help="LM iterations per pass")
     ap.add_argument("--only-joint", action="store_true",
                     help="only the joint k168 fit (with --max-events 1000: every ok event)")
+    ap.add_argument("--skip-k2254", action="store_true",
+                    help="leave out the (slow) fit of the k2254 recordings alone")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -296,6 +298,7 @@ def main(argv=None):
     # whose every window would otherwise be padded to theirs.
     fits, problems = [], {}
     groups = [("k168 joint", k168, pad_to)]
+    groups += [(f"{e['name']} alone", [e], pad_to) for e in k168]
     for label, group, pad in groups:
         f, problem, res = run_fit(label, group, chosen, pad, args.max_steps)
         fits.append(f)
@@ -318,16 +321,17 @@ def main(argv=None):
             f"recurrence {preds[-1]['rec_pred']} vs {preds[-1]['rec_meas']:.4g}")
     # Last (slowest: windows of thousands of samples): the k2254 recordings alone.
     for e in usable:
-        if e["rec"].k != 168:
+        if e["rec"].k != 168 and not args.skip_k2254:
             label = f"{e['name']} alone"
             f, problem, res = run_fit(label, [e], chosen, None, args.max_steps)
             fits.append(f)
             problems[label] = (problem, res)
     # In-sample check: the joint fit's prediction of each recording it was fitted to.
+    by_label = {f["label"]: f for f in fits}
     in_sample = [predict(fits[0], e, args.n_sim, args.seed + 200 + i)
                  for i, e in enumerate(k168)]
-    in_sample += [predict(f, e, args.n_sim, args.seed + 300 + i)
-                  for i, (f, e) in enumerate(zip(fits[1:], [u for u in usable if u["rec"].k != 168]))]
+    in_sample += [predict(by_label[f"{e['name']} alone"], e, args.n_sim, args.seed + 300 + i)
+                  for i, e in enumerate(usable) if f"{e['name']} alone" in by_label]
 
     for label, (problem, res) in problems.items():
         png = plot_event_fit(problem, res)

@@ -429,8 +429,13 @@ def _lm(problem, theta, scale, max_steps, progress):
             converged = True
             break
         trial = theta + delta
-        r_new, _ = problem.residuals(trial, scale)
-        f_new = 0.5 * float(np.sum(r_new**2))
+        try:
+            r_new, _ = problem.residuals(trial, scale)
+            f_new = 0.5 * float(np.sum(r_new**2))
+        except (ValueError, RuntimeError):
+            # A runtime check of the slip solver failed at the trial point (a step far
+            # outside where the model is defined): rejected like a step that went uphill.
+            f_new = math.inf
         Hd_g = Hgg @ dgl + np.einsum("epq,eq->p", Hge, de_)
         Hd_e = np.einsum("epq,p->eq", Hge, dgl) + np.einsum("epq,eq->ep", Hee, de_)
         predicted = -(grad @ delta + 0.5 * (dgl @ Hd_g + np.sum(de_ * Hd_e)))
