@@ -200,9 +200,9 @@ def fit_table(fits):
     return "\n".join(lines)
 
 
-def loo_table(preds):
+def loo_table(preds, first="left out"):
     lines = [
-        "| left out | fitted on | mean drop predicted (M g) | measured ± se | ratio "
+        f"| {first} | fitted on | mean drop predicted (M g) | measured ± se | ratio "
         "| mean recurrence predicted (s) | measured ± se | ratio |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
@@ -223,6 +223,7 @@ def plot_loo(preds, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     for ax, key, unit in ((axes[0], "drop", "M g"), (axes[1], "rec", "s")):
@@ -237,6 +238,10 @@ def plot_loo(preds, path):
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8, label="predicted = measured")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
+            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel(f"measured mean {'drop' if key == 'drop' else 'recurrence'} ({unit})")
         ax.set_ylabel(f"predicted mean {'drop' if key == 'drop' else 'recurrence'} ({unit})")
         ax.legend(fontsize=7)
@@ -361,7 +366,7 @@ def main(argv=None):
         "",
         "## In-sample (each recording predicted from the fit it was part of)",
         "",
-        loo_table(in_sample),
+        loo_table(in_sample, first="recording"),
     ]
     print("\n".join(text))
     results = dict(
