@@ -119,8 +119,13 @@ def run_fit(label, entries, chosen, pad_to, max_steps):
         message=res.message,
         iterations=res.iterations,
         curves=[
-            dict(file=short(c["file"]), n_events=c["n_events"], rms=c["rms"],
-                 noise=c["noise_sigma"], rms_over_noise=(c["rms"] or math.inf) / c["noise_sigma"])
+            dict(
+                file=short(c["file"]),
+                n_events=c["n_events"],
+                rms=c["rms"],
+                noise=c["noise_sigma"],
+                rms_over_noise=(c["rms"] or math.inf) / c["noise_sigma"],
+            )
             for c in res.curves
         ],
         shifts_at_bound=at_bound,
@@ -129,7 +134,8 @@ def run_fit(label, entries, chosen, pad_to, max_steps):
         elapsed_s=time.monotonic() - t_begin,
     )
     log(
-        f"{label}: {res.n_events} events, α = {res.params['alpha']:.4g}, b = {res.params['b']:.4g}, "
+        f"{label}: {res.n_events} events, α = {res.params['alpha']:.4g}, "
+        f"b = {res.params['b']:.4g}, "
         f"F0 = {res.params['F0']:.4g}, F1 {res.threshold['F1_mean']}, sd {res.threshold['F1_sd']}; "
         f"converged {res.converged} ({res.message}), {res.iterations} it, "
         f"{out['elapsed_s']:.0f} s"
@@ -229,8 +235,9 @@ def plot_loo(preds, path):
     for ax, key, unit in ((axes[0], "drop", "M g"), (axes[1], "rec", "s")):
         meas = np.array([q[f"{key}_meas"] for q in preds])
         se = np.array([q[f"{key}_meas_se"] for q in preds])
-        pred = np.array([q[f"{key}_pred"] if q[f"{key}_pred"] is not None else np.nan
-                         for q in preds])
+        pred = np.array(
+            [q[f"{key}_pred"] if q[f"{key}_pred"] is not None else np.nan for q in preds]
+        )
         for i, q in enumerate(preds):
             ax.errorbar(meas[i], pred[i], xerr=se[i], fmt="o", ms=6, label=q["recording"])
         lo = np.nanmin(np.concatenate([meas, pred])) / 2
@@ -245,8 +252,11 @@ def plot_loo(preds, path):
         ax.set_xlabel(f"measured mean {'drop' if key == 'drop' else 'recurrence'} ({unit})")
         ax.set_ylabel(f"predicted mean {'drop' if key == 'drop' else 'recurrence'} ({unit})")
         ax.legend(fontsize=7)
-    fig.suptitle("leave-one-recording-out: random-threshold simulation at the law fitted "
-                 "to the other recordings", fontsize=9)
+    fig.suptitle(
+        "leave-one-recording-out: random-threshold simulation at the law fitted "
+        "to the other recordings",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -259,10 +269,16 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-sim", type=int, default=400, help="simulated events per prediction")
     ap.add_argument("--max-steps", type=int, default=60, help="LM iterations per pass")
-    ap.add_argument("--only-joint", action="store_true",
-                    help="only the joint k168 fit (with --max-events 1000: every ok event)")
-    ap.add_argument("--skip-k2254", action="store_true",
-                    help="leave out the (slow) fit of the k2254 recordings alone")
+    ap.add_argument(
+        "--only-joint",
+        action="store_true",
+        help="only the joint k168 fit (with --max-events 1000: every ok event)",
+    )
+    ap.add_argument(
+        "--skip-k2254",
+        action="store_true",
+        help="leave out the (slow) fit of the k2254 recordings alone",
+    )
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -276,16 +292,25 @@ def main(argv=None):
     diag = []
     for e in entries:
         w = window_samples(e["rec"], e["ok"]) if e["ok"]["t_onset"].size else np.array([0])
-        diag.append(dict(recording=e["name"], events=e["n_all"], ok=int(e["ok"]["t_onset"].size),
-                         window_median=int(np.median(w)), window_max=int(np.max(w))))
+        diag.append(
+            dict(
+                recording=e["name"],
+                events=e["n_all"],
+                ok=int(e["ok"]["t_onset"].size),
+                window_median=int(np.median(w)),
+                window_max=int(np.max(w)),
+            )
+        )
     k168 = [e for e in usable if e["rec"].k == 168]
     E_all = sum(e["ok"]["t_onset"].size for e in k168)
     K_all = max(d["window_max"] for d in diag if d["recording"].startswith("k168"))
 
     chosen = {e["name"]: select(e, i, args.max_events, args.seed) for i, e in enumerate(entries)}
     pad_to = max(int(np.max(window_samples(e["rec"], chosen[e["name"]]))) for e in k168)
-    log(f"uncapped joint k168: {E_all} events x {K_all} samples padded; capped: "
-        f"{sum(chosen[e['name']]['t_onset'].size for e in k168)} events x {pad_to}")
+    log(
+        f"uncapped joint k168: {E_all} events x {K_all} samples padded; capped: "
+        f"{sum(chosen[e['name']]['t_onset'].size for e in k168)} events x {pad_to}"
+    )
 
     # Cost of one residual + Jacobian evaluation at the start, compiled (capped k168).
     prob = EventProblem([e["rec"] for e in k168], [chosen[e["name"]] for e in k168], pad_to=pad_to)
@@ -295,8 +320,10 @@ def main(argv=None):
     t0 = time.monotonic()
     prob.evaluate(prob.theta0)
     t_eval = time.monotonic() - t0
-    log(f"compile + first evaluation {t_compile:.1f} s, one evaluation {t_eval:.2f} s "
-        f"({prob.n_events} events x {prob.K})")
+    log(
+        f"compile + first evaluation {t_compile:.1f} s, one evaluation {t_eval:.2f} s "
+        f"({prob.n_events} events x {prob.K})"
+    )
 
     # The k2254 "slips" last 0.4-2 s (windows of up to thousands of samples) against
     # 40-120 ms at k168: they are fitted alone (their own padding), not jointly with k168,
@@ -322,8 +349,10 @@ def main(argv=None):
         else:  # the other usable recordings are the k168 ones: their joint fit
             f = fits[0]
         preds.append(predict(f, e, args.n_sim, args.seed + 100 + i))
-        log(f"  -> {e['name']}: drop {preds[-1]['drop_pred']} vs {preds[-1]['drop_meas']:.4g}, "
-            f"recurrence {preds[-1]['rec_pred']} vs {preds[-1]['rec_meas']:.4g}")
+        log(
+            f"  -> {e['name']}: drop {preds[-1]['drop_pred']} vs {preds[-1]['drop_meas']:.4g}, "
+            f"recurrence {preds[-1]['rec_pred']} vs {preds[-1]['rec_meas']:.4g}"
+        )
     # Last (slowest: windows of thousands of samples): the k2254 recordings alone.
     for e in usable:
         if e["rec"].k != 168 and not args.skip_k2254:
@@ -333,10 +362,12 @@ def main(argv=None):
             problems[label] = (problem, res)
     # In-sample check: the joint fit's prediction of each recording it was fitted to.
     by_label = {f["label"]: f for f in fits}
-    in_sample = [predict(fits[0], e, args.n_sim, args.seed + 200 + i)
-                 for i, e in enumerate(k168)]
-    in_sample += [predict(by_label[f"{e['name']} alone"], e, args.n_sim, args.seed + 300 + i)
-                  for i, e in enumerate(usable) if f"{e['name']} alone" in by_label]
+    in_sample = [predict(fits[0], e, args.n_sim, args.seed + 200 + i) for i, e in enumerate(k168)]
+    in_sample += [
+        predict(by_label[f"{e['name']} alone"], e, args.n_sim, args.seed + 300 + i)
+        for i, e in enumerate(usable)
+        if f"{e['name']} alone" in by_label
+    ]
 
     for label, (problem, res) in problems.items():
         png = plot_event_fit(problem, res)
@@ -348,8 +379,11 @@ def main(argv=None):
         "",
         "| recording | complete events | ok | window samples median / max |",
         "| --- | --- | --- | --- |",
-        *[f"| {d['recording']} | {d['events']} | {d['ok']} | {d['window_median']} / "
-          f"{d['window_max']} |" for d in diag],
+        *[
+            f"| {d['recording']} | {d['events']} | {d['ok']} | {d['window_median']} / "
+            f"{d['window_max']} |"
+            for d in diag
+        ],
         "",
         f"Uncapped joint k168: {E_all} events, every window padded to {K_all} samples. Capped "
         f"at {args.max_events} per recording (seed {args.seed}): windows padded to {pad_to}; "
@@ -371,10 +405,17 @@ def main(argv=None):
     print("\n".join(text))
     results = dict(
         settings=vars(args) | {"out": str(args.out)},
-        diagnosis=dict(recordings=diag, uncapped_k168_events=E_all, uncapped_K=K_all,
-                       pad_to=pad_to, compile_s=t_compile, evaluation_s=t_eval,
-                       evaluation_events=prob.n_events),
-        fits=fits, loo_fits=loo_fits,
+        diagnosis=dict(
+            recordings=diag,
+            uncapped_k168_events=E_all,
+            uncapped_K=K_all,
+            pad_to=pad_to,
+            compile_s=t_compile,
+            evaluation_s=t_eval,
+            evaluation_events=prob.n_events,
+        ),
+        fits=fits,
+        loo_fits=loo_fits,
         loo=[{k: v for k, v in q.items() if k != "drops_pred"} for q in preds],
         in_sample=[{k: v for k, v in q.items() if k != "drops_pred"} for q in in_sample],
     )

@@ -15,10 +15,10 @@ ramps on both sides are part of the model). Parameters:
 - per event (nuisances): log F1_i and the onset shift δt_i = D_i tanh(u_i), bounded by
   the window margin D_i = ``WINDOW_MARGIN`` × the catalogued slip duration (a larger shift
   would put the model's onset outside the window, where nothing pins it) and started at
-  the catalogued onset (u_i = 0). F_onset = F0 + F1_i is pinned by the recorded force at the onset; given it, the
-  event's size (how far the force falls, F_onset − F_restick ≈ 2 F1_i) pins F1_i, so F0 is
-  identifiable from the event sizes. F1_i is parametrised by its logarithm so that no
-  step of the optimiser can make a threshold fall below F0.
+  the catalogued onset (u_i = 0). F_onset = F0 + F1_i is pinned by the recorded force at
+  the onset; given it, the event's size (how far the force falls, F_onset − F_restick ≈
+  2 F1_i) pins F1_i, so F0 is identifiable from the event sizes. F1_i is parametrised
+  by its logarithm so that no step of the optimiser can make a threshold fall below F0.
 
 The nuisances are *fitted jointly* with the shared parameters, not profiled: each
 Levenberg–Marquardt step solves the full normal equations through their block-arrow
@@ -370,9 +370,7 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free
         J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
         return r, J[:, :nf], J[:, nf:], ok, F, T
 
-    return jax.vmap(one)(
-        e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight
-    )
+    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight)
 
 
 # ---------------------------------------------------------------------- optimiser

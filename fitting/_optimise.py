@@ -412,7 +412,9 @@ def fit(
     # optimiser's stopping rule said.
     finite = math.isfinite(value) and math.isfinite(grad_norm)
     finite = finite and all(
-        c.get(key) is None or math.isfinite(c[key]) for c in curves for key in ("rms", "rms_weighted")
+        c.get(key) is None or math.isfinite(c[key])
+        for c in curves
+        for key in ("rms", "rms_weighted")
     )
     converged = bool(converged and finite)
     return FitResult(
