@@ -173,3 +173,20 @@ def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):
     # F1 is per event: freeing it is refused in one line.
     assert main(["fit", str(data), "--events", "--free", "alpha,F1"]) == 2
     assert "F1 is per event" in capsys.readouterr().err
+
+
+def test_a_trial_step_the_solver_refuses_is_rejected(recording, result, monkeypatch):
+    # Seen on k2254_V42 of data/colas2019: a runtime check inside the slip solver raised at
+    # an LM trial point and ended the fit. Such a trial must count as an uphill step.
+    from fitting._event_fit import _lm
+
+    rec = dict(t=recording["t"], F=recording["F"], **RIG)
+    problem = fitting.EventProblem([rec], [recording["events"]])  # shapes of `result`'s
+
+    def refuse(theta, scale=math.inf):
+        raise ValueError("a linear solver received non-finite input")
+
+    monkeypatch.setattr(problem, "residuals", refuse)
+    theta, converged, steps = _lm(problem, problem.theta0, math.inf, 4, None)
+    assert steps == 4 and not converged
+    assert np.array_equal(theta, problem.theta0)
