@@ -12,11 +12,13 @@ ramps on both sides are part of the model). Parameters:
 
 - shared by every event of every recording: log α, log b, log F0 (the free ones; n and
   the others fixed);
-- per event (nuisances): log F1_i and the onset shift δt_i (in units of the recording's
-  √(M/k)). F_onset = F0 + F1_i is pinned by the recorded force at the onset; given it, the
-  event's size (how far the force falls, F_onset − F_restick ≈ 2 F1_i) pins F1_i, so F0 is
-  identifiable from the event sizes. F1_i is parametrised by its logarithm so that no
-  step of the optimiser can make a threshold fall below F0.
+- per event (nuisances): log F1_i and the onset shift δt_i = D_i tanh(u_i), bounded by
+  the window margin D_i = ``WINDOW_MARGIN`` × the catalogued slip duration (a larger shift
+  would put the model's onset outside the window, where nothing pins it) and started at
+  the catalogued onset (u_i = 0). F_onset = F0 + F1_i is pinned by the recorded force at
+  the onset; given it, the event's size (how far the force falls, F_onset − F_restick ≈
+  2 F1_i) pins F1_i, so F0 is identifiable from the event sizes. F1_i is parametrised
+  by its logarithm so that no step of the optimiser can make a threshold fall below F0.
 
 The nuisances are *fitted jointly* with the shared parameters, not profiled: each
 Levenberg–Marquardt step solves the full normal equations through their block-arrow
@@ -154,7 +156,9 @@ def noise_scale(F) -> float:
 class EventProblem:
     """The slips of one or more recordings as one residual function of θ.
 
-    θ = [log p for the free shared parameters] + [log F1_i, δt_i/t0 for each event].
+    θ = [log p for the free shared parameters] + [log F1_i, u_i for each event], the
+    onset shift δt_i = D_i tanh(u_i) with D_i = ``WINDOW_MARGIN`` × catalogued slip
+    duration.
 
     Args:
         recordings: sequence of recordings (see :func:`as_recording`).
@@ -163,9 +167,13 @@ class EventProblem:
         free: shared parameters to fit (from alpha, b, F0, n).
         init: start (and fixed) values of alpha, b, F0, n.
         g: gravity for recordings that do not state it.
+        pad_to: pad every window to at least this many samples (problems of one shape
+            share one compilation).
     """
 
-    def __init__(self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81):
+    def __init__(
+        self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81, pad_to=None
+    ):
         recs = [as_recording(r, g=g) for r in recordings]
         events = list(events)
         if len(events) != len(recs):
@@ -203,6 +211,8 @@ class EventProblem:
         self.skipped = skipped
         E = len(rows)
         K = max(hi - lo for _, _, lo, hi, *_ in rows)
+        if pad_to is not None:
+            K = max(K, int(pad_to))
         self.n_events, self.K = E, K
         self.event_recording = np.array([r[0] for r in rows], int)
         self.event_index = np.array([r[1] for r in rows], int)
@@ -224,6 +234,7 @@ class EventProblem:
         }
         self.app = app
         self.t0 = np.sqrt(app["M"] / app["k"])
+        self.shift_max = WINDOW_MARGIN * (self.t_restick0 - self.t_onset0)
         self.n_points = int(self.mask.sum())
 
         # Start: α, b from the paper's dimensionless values on the first recording's rig,
@@ -266,7 +277,7 @@ class EventProblem:
             tau_mask=jnp.asarray(self.mask),
             weight=jnp.asarray(self.weight),
             app={key: jnp.asarray(v) for key, v in self.app.items()},
-            t0=jnp.asarray(self.t0),
+            shift_max=jnp.asarray(self.shift_max),
             start=jnp.asarray([self.start[n] for n in EVENT_PARAM_NAMES]),
         )
 
@@ -286,7 +297,7 @@ class EventProblem:
             a["tau_mask"],
             a["weight"],
             a["app"],
-            a["t0"],
+            a["shift_max"],
             a["start"],
             free=self.free,
         )
@@ -318,12 +329,12 @@ class EventProblem:
         return dict(
             F1_i=F1_i,
             F_onset=self.shared_values(theta)["F0"] + F1_i,
-            t_onset=self.t_onset0 + e[:, 1] * self.t0,
+            t_onset=self.t_onset0 + self.shift_max * np.tanh(e[:, 1]),
         )
 
 
 @functools.partial(jax.jit, static_argnames=("free",))
-def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
+def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free):
     """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
     events, in one compiled function (module level: problems of one shape share it). A
     trial step pays for the Jacobian too, cheaper than a second compilation of the model
@@ -337,19 +348,19 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
             values[name] = jnp.exp(g[j])
         return values
 
-    def event_model(ge, k, M, V, grav, t0_e, tau_e):
+    def event_model(ge, k, M, V, grav, shift_e, tau_e):
         v = shared_params(ge[:nf])
         p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
         a = gf.Apparatus(k=k, M=M, V=V, g=grav)
         F_on = v["F0"] + jnp.exp(ge[nf])
-        return _threshold_slip_force(p, a, F_on, tau_e - ge[nf + 1] * t0_e, opts)
+        return _threshold_slip_force(p, a, F_on, tau_e - shift_e * jnp.tanh(ge[nf + 1]), opts)
 
     g = theta[:nf]
     e = theta[nf:].reshape(-1, 2)
 
-    def one(e_i, k, M, V, grav, t0_e, tau_e, y_e, mask_e, w_e):
+    def one(e_i, k, M, V, grav, shift_e, tau_e, y_e, mask_e, w_e):
         def f(ge):
-            F, T, status = event_model(ge, k, M, V, grav, t0_e, tau_e)
+            F, T, status = event_model(ge, k, M, V, grav, shift_e, tau_e)
             ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
             r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
             r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
@@ -359,7 +370,7 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, t0, start, *, free):
         J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
         return r, J[:, :nf], J[:, nf:], ok, F, T
 
-    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], t0, tau, y, mask, weight)
+    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight)
 
 
 # ---------------------------------------------------------------------- optimiser
@@ -416,8 +427,13 @@ def _lm(problem, theta, scale, max_steps, progress):
             converged = True
             break
         trial = theta + delta
-        r_new, _ = problem.residuals(trial, scale)
-        f_new = 0.5 * float(np.sum(r_new**2))
+        try:
+            r_new, _ = problem.residuals(trial, scale)
+            f_new = 0.5 * float(np.sum(r_new**2))
+        except (ValueError, RuntimeError):
+            # A runtime check of the slip solver failed at the trial point (a step far
+            # outside where the model is defined): rejected like a step that went uphill.
+            f_new = math.inf
         Hd_g = Hgg @ dgl + np.einsum("epq,eq->p", Hge, de_)
         Hd_e = np.einsum("epq,p->eq", Hge, dgl) + np.einsum("epq,eq->ep", Hee, de_)
         predicted = -(grad @ delta + 0.5 * (dgl @ Hd_g + np.sum(de_ * Hd_e)))
@@ -705,21 +721,54 @@ def fit_events(
 
 
 # ---------------------------------------------------------------------- datasets, figures
-def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
+def select_events(n: int, max_events: int | None, seed: int, index: int) -> np.ndarray:
+    """Indices (in time order) of at most ``max_events`` of ``n`` events: all of them if
+    there are no more, else a draw without replacement by
+    ``numpy.random.default_rng(seed + index)`` (``index``: the recording's position in its
+    dataset, so each recording gets its own reproducible draw)."""
+    if max_events is None or n <= max_events:
+        return np.arange(n)
+    if max_events < 1:
+        raise ValueError(f"max_events must be >= 1, got {max_events}")
+    rng = np.random.default_rng(seed + index)
+    return np.sort(rng.choice(n, size=max_events, replace=False))
+
+
+def dataset_recordings(
+    dataset,
+    *,
+    quality: str = "ok",
+    progress: bool = False,
+    curves: Sequence[str] | None = None,
+    max_events: int | None = None,
+    seed: int = 0,
+):
     """Recordings and catalogued events of every force or deflection series of a dataset.
 
     Each series is catalogued by :func:`fitting.catalogue_events`; events whose quality is
     not ``quality`` ("ok": the onset and re-stick were found on real stick ramps) are left
-    out (pass ``quality=None`` to keep every complete event).
+    out (pass ``quality=None`` to keep every complete event). ``curves`` restricts to the
+    named files; ``max_events`` keeps at most that many events per recording, chosen by
+    :func:`select_events` with ``seed`` (the cost of a fit grows with events × the longest
+    window).
 
     Returns:
         (recordings, events, catalogues): lists, one entry per series with events.
     """
     from ._recordings._catalogue import catalogue_events
 
+    if curves is not None:
+        known = [c.file for c in dataset.curves]
+        missing = [name for name in curves if name not in known]
+        if missing:
+            raise ValueError(
+                f"no curve {missing[0]!r} in the dataset; its curves: {', '.join(known)}"
+            )
     recordings, events, catalogues = [], [], []
-    for curve in dataset.curves:
+    for index, curve in enumerate(dataset.curves):
         if curve.kind not in ("force_series", "deflection_series"):
+            continue
+        if curves is not None and curve.file not in curves:
             continue
         cat = catalogue_events(curve, g=dataset.g)
         if progress:
@@ -730,6 +779,9 @@ def dataset_recordings(dataset, *, quality: str = "ok", progress: bool = False):
             keep = np.asarray(ev["quality"]) == quality
         if not keep.any():
             continue
+        chosen = np.flatnonzero(keep)[select_events(int(keep.sum()), max_events, seed, index)]
+        keep = np.zeros(len(cat), bool)
+        keep[chosen] = True
         F = curve.y if curve.kind == "force_series" else curve.k * curve.y / (curve.M * dataset.g)
         recordings.append(
             Recording(t=curve.x, F=F, k=curve.k, M=curve.M, V=curve.V, g=dataset.g, name=curve.file)
