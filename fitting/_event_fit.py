@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import granfric as gf
+from granfric._checks import status_reported_checks
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
 
@@ -289,7 +290,15 @@ class EventProblem:
         data's times since each catalogued onset) and model slip durations (s)."""
         tau = self.tau if tau is None else np.asarray(tau, float)
         a = self._args
-        out = _evaluate(
+        # The slip solver's runtime checks are traced off (as in granfric's own solvers): a
+        # point where the model is undefined gives non-finite values, which the fit rejects,
+        # instead of an error raised from inside the compiled program.
+        with status_reported_checks():
+            out = self._call(a, theta, scale, tau)
+        return tuple(np.asarray(x) for x in out)
+
+    def _call(self, a, theta, scale, tau):
+        return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
             jnp.asarray(tau),
@@ -301,7 +310,6 @@ class EventProblem:
             a["start"],
             free=self.free,
         )
-        return tuple(np.asarray(x) for x in out)
 
     def residuals(self, theta, scale=math.inf):
         r, _, _, ok, _, _ = self.evaluate(theta, scale)
@@ -428,11 +436,14 @@ def _lm(problem, theta, scale, max_steps, progress):
             break
         trial = theta + delta
         try:
-            r_new, _ = problem.residuals(trial, scale)
-            f_new = 0.5 * float(np.sum(r_new**2))
+            blocks_new = problem.blocks(trial, scale)
         except (ValueError, RuntimeError):
-            # A runtime check of the slip solver failed at the trial point (a step far
-            # outside where the model is defined): rejected like a step that went uphill.
+            blocks_new = None
+        if blocks_new is not None and all(np.all(np.isfinite(x)) for x in blocks_new[:3]):
+            f_new = 0.5 * float(np.sum(blocks_new[0] ** 2))
+        else:
+            # The model is undefined at the trial point (a step far outside where the slip
+            # solver succeeds): rejected like a step that went uphill.
             f_new = math.inf
         Hd_g = Hgg @ dgl + np.einsum("epq,eq->p", Hge, de_)
         Hd_e = np.einsum("epq,p->eq", Hge, dgl) + np.einsum("epq,eq->ep", Hee, de_)
@@ -441,7 +452,7 @@ def _lm(problem, theta, scale, max_steps, progress):
         if np.isfinite(f_new) and rho > 0:
             small = (f - f_new) <= LM_RTOL**2 * f
             theta = trial
-            r, Jg, Je, ok = problem.blocks(theta, scale)
+            r, Jg, Je, ok = blocks_new
             f = 0.5 * float(np.sum(r**2))
             H = _normal_blocks(r, Jg, Je)
             dg = np.maximum(dg, np.diag(H[0]))

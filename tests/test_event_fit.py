@@ -175,18 +175,26 @@ def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):
     assert "F1 is per event" in capsys.readouterr().err
 
 
-def test_a_trial_step_the_solver_refuses_is_rejected(recording, result, monkeypatch):
+@pytest.mark.parametrize("failure", ["raises", "non-finite"])
+def test_a_trial_step_the_solver_refuses_is_rejected(recording, result, monkeypatch, failure):
     # Seen on k2254_V42 of data/colas2019: a runtime check inside the slip solver raised at
-    # an LM trial point and ended the fit. Such a trial must count as an uphill step.
+    # an LM trial point and ended the fit. Such a trial must count as an uphill step, whether
+    # the solver raises or (its checks traced off) returns non-finite values.
     from fitting._event_fit import _lm
 
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
     problem = fitting.EventProblem([rec], [recording["events"]])  # shapes of `result`'s
+    blocks = problem.blocks
 
     def refuse(theta, scale=math.inf):
-        raise ValueError("a linear solver received non-finite input")
+        out = blocks(theta, scale)
+        if np.array_equal(theta, problem.theta0):
+            return out
+        if failure == "raises":
+            raise ValueError("a linear solver received non-finite input")
+        return (np.full_like(out[0], np.nan), *out[1:])
 
-    monkeypatch.setattr(problem, "residuals", refuse)
+    monkeypatch.setattr(problem, "blocks", refuse)
     theta, converged, steps = _lm(problem, problem.theta0, math.inf, 4, None)
     assert steps == 4 and not converged
     assert np.array_equal(theta, problem.theta0)
