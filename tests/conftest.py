@@ -3,7 +3,11 @@
 The command line turns JAX's compilation cache on (``granfric.enable_compilation_cache``),
 and tests call it in-process and in subprocesses: point it at a directory of this test
 session's own, so the suite neither reads nor fills the user's cache, and enable it from
-the start, so the setting does not change half-way through the session.
+the start, so the setting does not change half-way through the session. The suite runs
+under pytest-xdist (``-n auto`` in pyproject): the controlling process loads this file
+first and sets ``GRANFRIC_CACHE_DIR``, and its workers inherit it, so all workers (and the
+command-line subprocesses they start) share one cache, and a function compiled by one is
+loaded by the others.
 """
 
 import atexit
