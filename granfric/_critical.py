@@ -107,7 +107,9 @@ def _critical(params, k, M, g, rtol, atol, iterations):
     slope = jax.lax.stop_gradient(jax.grad(vmin_fixed)(root))
     log_a = root - vmin(root) / slope
     a_c = jnp.exp(log_a)
-    t_min, _, ok = _first_velocity_minimum(_with_drive(d, a_c), rtol, atol)
+    # The check that the minimum was found carries no derivative either: differentiating it
+    # would only add two more solves to every gradient's program.
+    _, _, ok = _first_velocity_minimum(_with_drive(d_fixed, jax.lax.stop_gradient(a_c)), rtol, atol)
     good = valid & bracketed & ok
     return jnp.where(good, a_c * velocity_scale(apparatus), jnp.nan)
 
