@@ -86,10 +86,15 @@ def test_invalid_concrete_input_is_an_error_naming_it(field, value):
 def test_vmap_flags_an_invalid_point_and_keeps_the_valid_one():
     ks = jnp.array([1077.0, -5.0])
     params = gf.FrictionParams.paper()
-    vc = np.asarray(jax.vmap(lambda k: gf.critical_velocity(params, k, M))(ks))
+
+    def total(ks):
+        vc = jax.vmap(lambda k: gf.critical_velocity(params, k, M))(ks)
+        return jnp.nansum(vc), vc
+
+    # The batch's values and reverse mode through it, from one compiled program.
+    (_, vc), dk = jax.jit(jax.value_and_grad(total, has_aux=True))(ks)
+    vc, dk = np.asarray(vc), np.asarray(dk)
     assert np.isnan(vc[1])
     assert vc[0] == pytest.approx(_vc(PAPER, 1077.0), rel=1e-12)
     # ... and reverse mode through that batch is the valid point's derivative, not NaN.
-    grad = jax.grad(lambda k: jnp.nansum(jax.vmap(lambda k: gf.critical_velocity(params, k, M))(k)))
-    dk = np.asarray(grad(ks))
     assert np.isfinite(dk[0]) and dk[0] != 0 and dk[1] == 0
