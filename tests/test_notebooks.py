@@ -26,6 +26,11 @@ def test_notebook_executes(path, monkeypatch):
     # temporary folders of their own.
     before = sorted(p.name for p in path.parent.iterdir())
     nb = nbformat.read(path, as_version=4)
+    # The kernel shares the test session's compilation cache (GRANFRIC_CACHE_DIR, see
+    # conftest.py), as the command line would, so what the unit tests compiled is loaded, not
+    # compiled again; the cell is added in memory only, and is checked for errors as the rest.
+    enable = "import granfric\ngranfric.enable_compilation_cache()"
+    nb.cells.insert(0, nbformat.v4.new_code_cell(enable))
     client = NotebookClient(
         nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
