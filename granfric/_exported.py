@@ -108,9 +108,22 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
     # The LAPACK kernels that lineax's solves lower to have no cross-version guarantee;
     # none is needed, since an entry is read only by the exact jaxlib that wrote it (the
     # key holds its version). "ALL" is jax.export's name for every target.
-    exported = jax.export.export(
-        jax.jit(fn), disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("ALL")]
-    )(*args)
+    def export():
+        return jax.export.export(
+            jax.jit(fn), disabled_checks=[jax.export.DisabledSafetyCheck.custom_call("ALL")]
+        )(*args)
+
+    try:
+        exported = export()
+    except NotImplementedError:
+        # A host callback in the program: JAX reuses what it traced earlier in this process
+        # (e.g. a solver's derivative taken outside granfric._checks.status_reported_checks,
+        # with its runtime checks on). Trace afresh; if that still holds one, do not serialize.
+        jax.clear_caches()
+        try:
+            exported = export()
+        except NotImplementedError:
+            return jax.jit(fn)
     try:
         blob = bytes(exported.serialize())  # needs the flatbuffers package
         store.path.mkdir(parents=True, exist_ok=True)
