@@ -105,6 +105,7 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         except Exception:  # noqa: BLE001 - any unreadable entry is traced again
             pass
         store._file(entry).unlink(missing_ok=True)
+
     # The LAPACK kernels that lineax's solves lower to have no cross-version guarantee;
     # none is needed, since an entry is read only by the exact jaxlib that wrote it (the
     # key holds its version). "ALL" is jax.export's name for every target.
