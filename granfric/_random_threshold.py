@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._checks import status_reported_checks
 from ._dimensionless import (
     Dimensionless,
     time_scale,
@@ -239,7 +240,8 @@ def slips_from_thresholds(
     if F1_i.ndim != 1:
         raise ValueError(f"F1_i must be a 1-D array of thresholds, got shape {F1_i.shape}")
     opts = _options(solver, rtol, atol, max_steps, max_segments, adjoint)
-    return _events(params, apparatus, F1_i, opts)
+    with status_reported_checks():  # failures are reported in ``status``
+        return _events(params, apparatus, F1_i, opts)
 
 
 def draw_thresholds(key, F1, F1_sd, n_events: int) -> jax.Array:
@@ -391,7 +393,10 @@ def threshold_slip_force(
     """
     opts = _options(solver, rtol, atol, max_steps, max_segments, adjoint)
     tau = jnp.atleast_1d(jnp.asarray(tau, dtype=float))
-    return _threshold_slip_force_jit(params, apparatus, jnp.asarray(F_onset, float), tau, opts)
+    with status_reported_checks():  # a failed solve is reported as NaN
+        return _threshold_slip_force_jit(
+            params, apparatus, jnp.asarray(F_onset, float), tau, opts
+        )
 
 
 def sample_recording(
@@ -457,7 +462,10 @@ def sample_recording(
     col = np.arange(int(in_slip.sum())) - first[j[in_slip]]
     tau[j[in_slip], col] = since[in_slip]
     opts = _options(**_solver_defaults(solver_kwargs))
-    F_slip, _, _ = _sample_slips(params, apparatus, jnp.asarray(F_onset), jnp.asarray(tau), opts)
+    with status_reported_checks():  # a failed solve is reported as NaN
+        F_slip, _, _ = _sample_slips(
+            params, apparatus, jnp.asarray(F_onset), jnp.asarray(tau), opts
+        )
     F_slip = np.asarray(F_slip)
     F[in_slip] = F_slip[j[in_slip], col]
     if noise > 0:
