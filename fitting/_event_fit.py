@@ -873,35 +873,14 @@ def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int 
 def write_event_report(out_dir, problem, result, dataset_path, *, force=False):
     """report.json, provenance.json and event_fit.png in ``out_dir`` (refuses a non-empty
     directory unless ``force``)."""
-    import datetime
-    import json
-    from pathlib import Path
+    from ._report import write_report_files
 
-    from granfric._io import atomic_write_bytes, atomic_write_text
-
-    from ._data import dataset_hash
-
-    out = Path(out_dir)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise FileExistsError(f"{out} exists and is not empty; pass --force to overwrite it")
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(out / "event_fit.png", plot_event_fit(problem, result), force=True)
     report = result.as_json()
     report["plots"] = ["event_fit.png"]
     report["events"] = result.events
     report["skipped"] = result.skipped
-    text = json.dumps(report, indent=2, allow_nan=False) + "\n"
-    atomic_write_text(out / "report.json", text, force=True)
-    provenance = dict(
-        dataset=str(dataset_path),
-        dataset_hash=dataset_hash(dataset_path),
-        granfric_version=gf.__version__,
-        settings=result.settings,
-        time=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        elapsed_s=result.elapsed_s,
-    )
-    atomic_write_text(out / "provenance.json", json.dumps(provenance, indent=2) + "\n", force=True)
-    return out
+    plots = {"event_fit.png": plot_event_fit(problem, result)}
+    return write_report_files(out_dir, report, plots, dataset_path, result, force=force)
 
 
 def table(result: EventFitResult) -> str:

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from granfric._io import atomic_write_bytes, atomic_write_text
-
 from ._problem import PARAM_UNITS
 
 _Y_LABEL = {
@@ -107,23 +105,30 @@ def write_report(out_dir, problem, result, dataset_path, *, force: bool = False)
 
     Refuses (FileExistsError) an existing non-empty directory unless ``force``.
     """
+    plots = {}
+    for i, c in enumerate(problem.curves):
+        name = f"fit_{i:02d}_{Path(c.file).name.split('.')[0]}.png"
+        plots[name] = plot_curve(problem, result, i)
+    report = result.as_json()
+    report["plots"] = list(plots)
+    return write_report_files(out_dir, report, plots, dataset_path, result, force=force)
+
+
+def write_report_files(out_dir, report: dict, plots: dict, dataset_path, result, *, force=False):
+    """The files of a fit report, in one atomic batch: the plots (name → PNG bytes), then
+    report.json (``report``) and provenance.json (dataset, its hash, the granfric version,
+    ``result.settings``, the time and ``result.elapsed_s``).
+
+    Refuses (FileExistsError) an existing non-empty directory unless ``force``.
+    """
     import granfric as gf
+    from granfric._io import atomic_write_files
 
     from ._data import dataset_hash
 
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
         raise FileExistsError(f"{out} exists and is not empty; pass --force to overwrite it")
-    out.mkdir(parents=True, exist_ok=True)
-    report = result.as_json()
-    report["plots"] = []
-    for i, c in enumerate(problem.curves):
-        name = f"fit_{i:02d}_{Path(c.file).name.split('.')[0]}.png"
-        atomic_write_bytes(out / name, plot_curve(problem, result, i), force=True)
-        report["plots"].append(name)
-    atomic_write_text(
-        out / "report.json", json.dumps(report, indent=2, allow_nan=False) + "\n", force=True
-    )
     provenance = dict(
         dataset=str(dataset_path),
         dataset_hash=dataset_hash(dataset_path),
@@ -132,5 +137,10 @@ def write_report(out_dir, problem, result, dataset_path, *, force: bool = False)
         time=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         elapsed_s=result.elapsed_s,
     )
-    atomic_write_text(out / "provenance.json", json.dumps(provenance, indent=2) + "\n", force=True)
+    files = [(out / name, data) for name, data in plots.items()]
+    files.append(
+        (out / "report.json", (json.dumps(report, indent=2, allow_nan=False) + "\n").encode())
+    )
+    files.append((out / "provenance.json", (json.dumps(provenance, indent=2) + "\n").encode()))
+    atomic_write_files(files, force=True)
     return out
