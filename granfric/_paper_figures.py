@@ -199,7 +199,8 @@ def figure_4(
     ax.set_xlabel("plate velocity dx/dt (mm/s)")
     ax.set_ylabel("friction force / weight F/(M g)")
     ax.set_title(
-        f"Friction-velocity loop, k = {float(apparatus.k):g} N/m, M = {float(apparatus.M) * 1e3:g} g, "
+        f"Friction-velocity loop, k = {float(apparatus.k):g} N/m, "
+        f"M = {float(apparatus.M) * 1e3:g} g, "
         f"V = {float(apparatus.V) * 1e6:g} µm/s\n{_params_label(params)}",
         fontsize=10,
     )
