@@ -4,7 +4,8 @@ Whole process: ``granfric fit DATASET --posterior --chains 4 --samples 500 --war
 --json`` in a subprocess (import, load, compile, least-squares fit, warmup, sampling,
 diagnostics) on a 7-curve dataset of about 150 points cut from data/synthetic (written to a
 temporary directory: period_vs_V and amplitude_vs_V at k = 134.7 N/m, period_vs_V at
-k = 1077 N/m, the three slip_velocity curves every 4th point, the force series every 8th).
+k = 1077 N/m, the three slip_velocity curves every 10th point, the first 80 samples of the
+force series).
 Requirement: <= 10 minutes on 2 cores. Also printed: what one gradient of the log
 posterior costs (compiled, forward mode, one position) and how many leapfrog steps a draw
 takes (mean over all draws), from the report's ``posterior.timings``.
@@ -26,15 +27,18 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-#: File -> stride of the benchmark dataset (7 curves, ~150 points).
+#: File -> the points of it in the benchmark dataset (7 curves, 146 points). The force
+#: series is a window at full resolution (its first 80 samples, one slip), not every n-th
+#: sample: a series sampled more coarsely than the slip duration has no point inside a slip,
+#: which leaves F0 and the series' time origin tied (docs/fitting.md, "Posterior sampling").
 PICK = {
-    "period_vs_V_k134.7.csv": 1,
-    "amplitude_vs_V_k134.7.csv": 1,
-    "period_vs_V_k1077.csv": 1,
-    "slip_velocity_V40um.csv": 4,
-    "slip_velocity_V113um.csv": 4,
-    "slip_velocity_V400um.csv": 4,
-    "force_series_fig2.csv": 8,
+    "period_vs_V_k134.7.csv": slice(None),
+    "amplitude_vs_V_k134.7.csv": slice(None),
+    "period_vs_V_k1077.csv": slice(None),
+    "slip_velocity_V40um.csv": slice(None, None, 10),
+    "slip_velocity_V113um.csv": slice(None, None, 10),
+    "slip_velocity_V400um.csv": slice(None, None, 10),
+    "force_series_fig2.csv": slice(0, 80),
 }
 
 
@@ -50,7 +54,7 @@ def write_dataset(path: Path) -> int:
     for c in ds.curves:
         if c.file not in PICK:
             continue
-        c = dataclasses.replace(c, x=c.x[:: PICK[c.file]], y=c.y[:: PICK[c.file]])
+        c = dataclasses.replace(c, x=c.x[PICK[c.file]], y=c.y[PICK[c.file]])
         n += c.x.size
         np.savetxt(path / c.file, np.column_stack([c.x, c.y]), delimiter=",", fmt="%.12g")
         lines += ["", "[[curves]]", f'file = "{c.file}"', f'kind = "{c.kind}"']

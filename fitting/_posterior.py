@@ -31,6 +31,7 @@ See docs/fitting.md, "Posterior sampling".
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import math
 import re
@@ -41,6 +42,7 @@ import warnings
 from collections.abc import Mapping
 
 import jax
+import jax.extend.core
 import jax.numpy as jnp
 import numpy as np
 
@@ -259,76 +261,24 @@ def _forward_value_and_grad(f):
     return wrapped, value_and_grad
 
 
-# ---------------------------------------------------------------------- sampler
-def sample_posterior(
-    dataset,
-    free=None,
-    init: Mapping[str, float] | None = None,
-    *,
-    method: str = "exact",
-    loss: str = "l2",
-    priors: Mapping[str, str | Prior] | None = None,
-    chains: int = 4,
-    samples: int = 500,
-    warmup: int = 500,
-    seed: int = 0,
-    max_doublings: int = 8,
-    fit_result=None,
-    problem=None,
-    progress: bool = False,
-):
-    """Sample the posterior of the free friction parameters with NUTS.
+@dataclasses.dataclass(frozen=True)
+class _Target:
+    """The sampled density in whitened coordinates z (x = center + L z), and what maps its
+    draws back: ``logdensity`` (value with a forward-mode custom VJP, for blackjax),
+    ``value_and_grad`` (the same, as a plain function), D = len(z)."""
 
-    The least-squares fit (``fitting.fit``, same loss; Huber for ``student-t``) is run
-    first unless ``fit_result`` is given; the chains start near its optimum. Model and
-    likelihood: module docstring of ``fitting._posterior`` and docs/fitting.md.
+    logdensity: object
+    value_and_grad: object
+    center: np.ndarray
+    L: np.ndarray
+    D: int
+    sample_noise: bool
 
-    Args:
-        dataset: a :class:`fitting.Dataset`.
-        free: parameters to sample (default α, b, F0, F1).
-        init: start values of the least-squares fit (and values of the fixed parameters).
-        method: "exact" or "smooth" solver.
-        loss: "l2" (Gaussian), "huber" or "student-t" likelihood of the weighted residuals.
-        priors: name -> prior (``"lognormal(150, 3)"`` text or :class:`Prior`), overriding
-            the defaults (``default_priors``; ``NOISE_PRIOR`` for ``noise_scale``).
-        chains: independent chains, vmapped (each adapts its own step size and mass matrix).
-        samples: draws kept per chain.
-        warmup: window-adaptation steps per chain (discarded).
-        seed: seed of the chains.
-        max_doublings: NUTS tree-depth limit (at most 2**max_doublings leapfrog steps).
-        fit_result: a finished least-squares fit of the same problem (skips the fit).
-        problem: a prebuilt :class:`fitting.FitProblem` (reuses its compiled functions).
-        progress: progress bars on stderr (tqdm).
 
-    Returns:
-        A :class:`PosteriorResult`. Failed diagnostics (R-hat > ``RHAT_MAX``, ess_bulk <
-        ``ESS_PER_CHAIN_MIN`` per chain, any divergence) are also emitted as
-        :class:`PosteriorWarning`.
-    """
-    import blackjax
-
-    from ._optimise import fit
-    from ._problem import DEFAULT_FREE, FitProblem
-
-    t_begin = time.monotonic()
-    if loss not in LOSSES:
-        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
-    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
-        if not (isinstance(value, int | np.integer) and value >= low):
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    free = tuple(DEFAULT_FREE if free is None else free)
-    if problem is None:
-        problem = FitProblem(dataset, free, init, method=method)
-    free = tuple(problem.free)
-    fit_loss = "l2" if loss == "l2" else "huber"
-    if fit_result is None:
-        fit_result = fit(dataset, free, init, loss=fit_loss, problem=problem, progress=progress)
-    theta_star = np.asarray(fit_result.theta, float)
-    nf = problem.n_free
-    sigma_known = all(c.sigma is not None for c in problem.curves)
-    sample_noise = not (loss == "l2" and sigma_known)
-    prior = _resolve_priors(free, priors, sample_noise)
-
+def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
+    """Log posterior of the whitened coordinates z (module docstring): the likelihood of
+    the problem's real residuals, the priors, and the Laplace whitening at ``theta_star``."""
+    free, nf = tuple(problem.free), problem.n_free
     # Real residuals (padding has r = 0 and a zero Jacobian row) and the Laplace scale.
     r0, J0 = problem.value_and_jacobian(theta_star)
     real = np.flatnonzero(np.any(J0 != 0, axis=1) | (r0 != 0))
@@ -383,76 +333,91 @@ def sample_posterior(
         return jnp.where(jnp.isnan(value), -jnp.inf, value)
 
     logdensity, value_and_grad = _forward_value_and_grad(log_density_z)
+    return _Target(logdensity, value_and_grad, center, L, D, sample_noise)
 
-    # ---- warmup (vmapped over chains) and sampling in chunks with progress
-    key = jax.random.PRNGKey(seed)
-    k_init, k_warm, k_sample = jax.random.split(key, 3)
-    z0 = 0.5 * jax.random.normal(k_init, (chains, D))
-    adapt = blackjax.window_adaptation(
-        blackjax.nuts,
-        logdensity,
-        max_num_doublings=max_doublings,
-        adaptation_info_fn=_no_info,
-    )
+
+# ---------------------------------------------------------------------- sampler
+def sample_posterior(
+    dataset,
+    free=None,
+    init: Mapping[str, float] | None = None,
+    *,
+    method: str = "exact",
+    loss: str = "l2",
+    priors: Mapping[str, str | Prior] | None = None,
+    chains: int = 4,
+    samples: int = 500,
+    warmup: int = 500,
+    seed: int = 0,
+    max_doublings: int = 8,
+    fit_result=None,
+    problem=None,
+    progress: bool = False,
+    devices=None,
+):
+    """Sample the posterior of the free friction parameters with NUTS.
+
+    The least-squares fit (``fitting.fit``, same loss; Huber for ``student-t``) is run
+    first unless ``fit_result`` is given; the chains start near its optimum. Model and
+    likelihood: module docstring of ``fitting._posterior`` and docs/fitting.md.
+
+    Args:
+        dataset: a :class:`fitting.Dataset`.
+        free: parameters to sample (default α, b, F0, F1).
+        init: start values of the least-squares fit (and values of the fixed parameters).
+        method: "exact" or "smooth" solver.
+        loss: "l2" (Gaussian), "huber" or "student-t" likelihood of the weighted residuals.
+        priors: name -> prior (``"lognormal(150, 3)"`` text or :class:`Prior`), overriding
+            the defaults (``default_priors``; ``NOISE_PRIOR`` for ``noise_scale``).
+        chains: independent chains, vmapped (each adapts its own step size and mass matrix).
+        samples: draws kept per chain.
+        warmup: window-adaptation steps per chain (discarded).
+        seed: seed of the chains.
+        max_doublings: NUTS tree-depth limit (at most 2**max_doublings leapfrog steps).
+        fit_result: a finished least-squares fit of the same problem (skips the fit).
+        problem: a prebuilt :class:`fitting.FitProblem` (reuses its compiled functions).
+        progress: progress bars on stderr (tqdm).
+        devices: JAX devices to split the chains over (default: the local devices; as many
+            as divide ``chains``). The command line exposes each CPU core as a device.
+
+    Returns:
+        A :class:`PosteriorResult`. Failed diagnostics (R-hat > ``RHAT_MAX``, ess_bulk <
+        ``ESS_PER_CHAIN_MIN`` per chain, any divergence) are also emitted as
+        :class:`PosteriorWarning`.
+    """
+
+    from ._optimise import fit
+    from ._problem import DEFAULT_FREE, FitProblem
+
+    t_begin = time.monotonic()
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
+    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
+        if not (isinstance(value, int | np.integer) and value >= low):
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    free = tuple(DEFAULT_FREE if free is None else free)
+    if problem is None:
+        problem = FitProblem(dataset, free, init, method=method)
+    free = tuple(problem.free)
+    fit_loss = "l2" if loss == "l2" else "huber"
+    if fit_result is None:
+        fit_result = fit(dataset, free, init, loss=fit_loss, problem=problem, progress=progress)
+    theta_star = np.asarray(fit_result.theta, float)
+    sigma_known = all(c.sigma is not None for c in problem.curves)
+    sample_noise = not (loss == "l2" and sigma_known)
+    prior = _resolve_priors(free, priors, sample_noise)
+
+    target = _build_target(problem, theta_star, loss, prior, sample_noise)
+    logdensity, value_and_grad, D = target.logdensity, target.value_and_grad, target.D
+    center, L = target.center, target.L
+
+    # ---- warmup and sampling: one compiled chunk program, chains sharded over devices
     say = _Say(progress)
-    say(f"NUTS warmup: {chains} chains x {warmup} steps (compiling first)")
-    t_warm = time.monotonic()
-    if warmup:
-
-        @jax.jit
-        def run_warmup(keys, z):
-            return jax.vmap(lambda k, x: adapt.run(k, x, num_steps=warmup)[0])(keys, z)
-
-        res = run_warmup(jax.random.split(k_warm, chains), z0)
-        states, params = res.state, res.parameters
-    else:
-        states = jax.vmap(lambda x: blackjax.nuts.init(x, logdensity))(z0)
-        params = dict(step_size=jnp.full(chains, 0.1), inverse_mass_matrix=jnp.ones((chains, D)))
-    jax.block_until_ready(states)
-    t_warm = time.monotonic() - t_warm
-
-    chunk = min(samples, 50)
-
-    @jax.jit
-    def run_chunk(states, keys, params):
-        def one_chain(state, keys, step_size, imm):
-            kernel = blackjax.nuts(logdensity, step_size, imm, max_num_doublings=max_doublings).step
-
-            def body(st, k):
-                st, info = kernel(k, st)
-                return st, (
-                    st.position,
-                    st.logdensity,
-                    info.is_divergent,
-                    info.num_integration_steps,
-                    info.acceptance_rate,
-                )
-
-            return jax.lax.scan(body, state, keys)
-
-        return jax.vmap(one_chain)(states, keys, params["step_size"], params["inverse_mass_matrix"])
-
-    t_samp = time.monotonic()
-    outs = []
-    keys = jax.random.split(k_sample, chains * samples).reshape(chains, samples, -1)
-    bar = _bar(progress, samples, "NUTS sampling (draws per chain)")
-    done = 0
-    while done < samples:
-        n = min(chunk, samples - done)
-        ks = keys[:, done : done + n]
-        if n < chunk:  # keep one compiled chunk length: pad, then drop the extra draws
-            ks = jnp.concatenate([ks, keys[:, : chunk - n]], axis=1)
-        states_new, out = run_chunk(states, ks, params)
-        if n < chunk:
-            out = jax.tree.map(lambda a: a[:, :n], out)
-            # the state after the padded steps is not used again
-        states = states_new
-        outs.append(jax.tree.map(np.asarray, out))
-        done += n
-        bar.update(n)
-    bar.close()
-    t_samp = time.monotonic() - t_samp
-    z, lp, diverging, n_steps, accept = (np.concatenate(p, axis=1) for p in zip(*outs, strict=True))
+    run = _run_chains(
+        logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices
+    )
+    z, lp, diverging, n_steps, accept = run.draws
+    t_warm, t_samp = run.warmup_s, run.sampling_s
 
     # ---- timing of one gradient (compiled, single position)
     vg = jax.jit(value_and_grad)
@@ -504,7 +469,9 @@ def sample_posterior(
         ),
         timings=dict(
             gradient_s=best,
-            step_size=[float(t) for t in np.asarray(params["step_size"])],
+            step_size=[float(t) for t in run.step_size],
+            devices=run.n_devices,
+            compile_s=run.compile_s,
             leapfrog_per_draw=float(np.mean(n_steps)),
             warmup_s=t_warm,
             sampling_s=t_samp,
@@ -518,6 +485,197 @@ def sample_posterior(
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class _ChainRun:
+    draws: tuple  # z, lp, diverging, n_steps, accept; each (chains, samples, ...)
+    step_size: np.ndarray  # per chain, after warmup
+    warmup_s: float
+    sampling_s: float
+    compile_s: float
+    n_devices: int
+
+
+#: Steps per call of the compiled chunk program (warmup and sampling alike); a shorter
+#: last chunk is padded with steps that leave the chains where they are.
+CHUNK = 25
+
+
+def _chain_devices(devices, chains):
+    """The devices the chains are split over: as many of ``devices`` (default: the local
+    CPU devices, one per core under ``--xla_force_host_platform_device_count``) as divide
+    the number of chains evenly."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    n = max(d for d in range(1, len(devices) + 1) if chains % d == 0)
+    return devices[:n]
+
+
+def _run_chains(
+    logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices=None
+):
+    """Window adaptation and NUTS sampling of ``chains`` chains in whitened coordinates.
+
+    The adaptation is Stan's (blackjax's ``build_schedule`` windows; dual averaging of the
+    step size towards acceptance 0.8, a diagonal inverse mass matrix from each slow window's
+    Welford estimate), written here from blackjax's public pieces rather than with
+    ``blackjax.window_adaptation`` so that warmup and sampling run through ONE compiled
+    program (a chunk of ``CHUNK`` steps whose per-step inputs say whether to adapt): one
+    compilation instead of two, and progress during the warmup too. Chains are vmapped on
+    each device and split over devices with ``jax.shard_map``: each device's while loops
+    stop when its own chains are done (no cross-device collective per leapfrog step).
+    """
+    import blackjax
+    from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
+    from blackjax.adaptation.step_size import dual_averaging_adaptation
+    from blackjax.adaptation.window_adaptation import build_schedule
+
+    da_init, da_update, da_final = dual_averaging_adaptation(0.8)
+    mm_init, mm_update, mm_final = mass_matrix_adaptation(True)
+    kernel = blackjax.nuts.build_kernel()
+
+    def one_step(carry, inp):
+        """One NUTS step of one chain, then (when ``adapt``) one adaptation update."""
+        state, da, mm, eps, imm = carry
+        key, stage, window_end, adapt, active = inp
+        new_state, info = kernel(key, state, logdensity, eps, imm, max_num_doublings=max_doublings)
+        acc = jnp.where(jnp.isnan(info.acceptance_rate), 0.0, info.acceptance_rate)
+        da_new = da_update(da, acc)
+        mm_new = jax.lax.cond(
+            stage == 1, lambda m: mm_update(m, new_state.position), lambda m: m, mm
+        )
+        eps_new, imm_new = jnp.exp(da_new.log_step_size), imm
+
+        def window_close(args):
+            da_w, mm_w = args
+            mm_w = mm_final(mm_w)
+            da_w = da_init(da_final(da_w))
+            return da_w, mm_w, jnp.exp(da_w.log_step_size), mm_w.inverse_mass_matrix
+
+        da_new, mm_new, eps_new, imm_new = jax.lax.cond(
+            window_end, window_close, lambda a: (*a, eps_new, imm_new), (da_new, mm_new)
+        )
+        adapted = (new_state, da_new, mm_new, eps_new, imm_new)
+        sampled = (new_state, da, mm, eps, imm)
+        out = jax.tree.map(lambda a, b: jnp.where(adapt, a, b), adapted, sampled)
+        out = jax.tree.map(lambda a, b: jnp.where(active, a, b), out, carry)
+        record = (
+            new_state.position,
+            new_state.logdensity,
+            info.is_divergent,
+            info.num_integration_steps,
+            acc,
+        )
+        return out, record
+
+    def chunk_one_chain(carry, keys, stage, window_end, adapt, active):
+        return jax.lax.scan(one_step, carry, (keys, stage, window_end, adapt, active))
+
+    devs = _chain_devices(devices, chains)
+    groups = np.array_split(np.arange(chains), len(devs))
+
+    def chunk_local(carry, keys, stage, window_end, adapt, active):
+        return jax.vmap(chunk_one_chain, in_axes=(0, 0, None, None, None, None))(
+            carry, keys, stage, window_end, adapt, active
+        )
+
+    key = jax.random.PRNGKey(seed)
+    k_init, k_run = jax.random.split(key)
+    z0 = 0.5 * jax.random.normal(k_init, (chains, D))
+    states = jax.vmap(lambda x: blackjax.nuts.init(x, logdensity))(z0)
+    da0 = jax.vmap(da_init)(jnp.ones(chains))
+    mm0 = jax.vmap(lambda _: mm_init(D))(jnp.arange(chains))
+    carry0 = (states, da0, mm0, jnp.ones(chains), jnp.ones((chains, D)))
+
+    n_total = warmup + samples
+    schedule = np.zeros((n_total, 2), int)
+    if warmup:
+        schedule[:warmup] = np.asarray(build_schedule(warmup), int)
+    adapt_flags = np.arange(n_total) < warmup
+    keys = np.asarray(jax.random.split(k_run, n_total * chains)).reshape(chains, n_total, -1)
+
+    def args_for(g, lo, hi):
+        n = hi - lo
+        idx = np.concatenate([np.arange(lo, hi), np.full(CHUNK - n, hi - 1, int)])
+        active = np.arange(CHUNK) < n
+        return (
+            keys[groups[g]][:, idx],
+            schedule[idx, 0],
+            schedule[idx, 1].astype(bool) & active,
+            adapt_flags[idx],
+            active,
+        )
+
+    # One group of chains per device, each an independent single-device program dispatched
+    # asynchronously, so the devices (CPU cores) run side by side and each one's while loops
+    # stop when its own chains are done. (Not jax.shard_map: equinox's closure-converted
+    # functions inside the solvers' implicit derivatives refuse the manual-axis shardings
+    # of its tracers.) The chunk is traced once, to a jaxpr, and compiled for each device in
+    # parallel threads.
+    say(
+        f"NUTS: {chains} chains on {len(devs)} device(s), {warmup} warmup + {samples} draws "
+        "(compiling first)"
+    )
+    t0 = time.monotonic()
+    carries = [
+        jax.device_put(jax.tree.map(lambda x, ix=ix: x[ix], carry0), d)
+        for ix, d in zip(groups, devs, strict=True)
+    ]
+    closed, out_shape = jax.make_jaxpr(chunk_local, return_shape=True)(
+        carries[0], *args_for(0, 0, min(CHUNK, n_total))
+    )
+    flat_chunk = jax.jit(jax.extend.core.jaxpr_as_fun(closed))
+    out_tree = jax.tree.structure(out_shape)
+
+    def compile_for(g):
+        flat_args = jax.tree.leaves((carries[g], args_for(g, 0, min(CHUNK, n_total))))
+        placed = [jax.device_put(x, devs[g]) for x in flat_args]
+        return flat_chunk.lower(*placed).compile()
+
+    with concurrent.futures.ThreadPoolExecutor(len(devs)) as pool:
+        compiled = list(pool.map(compile_for, range(len(devs))))
+    compile_s = time.monotonic() - t0
+
+    def run_chunk(g, lo, hi):
+        flat_args = jax.tree.leaves((carries[g], args_for(g, lo, hi)))
+        placed = [jax.device_put(x, devs[g]) for x in flat_args]
+        return jax.tree.unflatten(out_tree, compiled[g](*placed))
+
+    records = []
+    timings = {}
+    for phase, lo, hi, desc in (
+        ("warmup", 0, warmup, "NUTS warmup (steps per chain)"),
+        ("sampling", warmup, n_total, "NUTS sampling (draws per chain)"),
+    ):
+        t = time.monotonic()
+        bar = _bar(progress, hi - lo, desc)
+        if phase == "sampling":
+            # the adapted step size: dual averaging's running average, as Stan and blackjax
+            for g in range(len(devs)):
+                st, da, mm, _, imm = carries[g]
+                carries[g] = (st, da, mm, jax.vmap(da_final)(da), imm)
+        for a in range(lo, hi, CHUNK):
+            b = min(a + CHUNK, hi)
+            outs = [run_chunk(g, a, b) for g in range(len(devs))]  # dispatched, not awaited
+            carries = [o[0] for o in outs]
+            if phase == "sampling":
+                rec = [jax.tree.map(lambda x, n=b - a: np.asarray(x)[:, :n], o[1]) for o in outs]
+                records.append(jax.tree.map(lambda *xs: np.concatenate(xs), *rec))
+            else:
+                jax.block_until_ready(carries)
+            bar.update(b - a)
+        bar.close()
+        timings[phase] = time.monotonic() - t
+    draws = tuple(np.concatenate(p, axis=1) for p in zip(*records, strict=True))
+    step_size = np.concatenate([np.asarray(c[3]) for c in carries])
+    return _ChainRun(
+        draws=draws,
+        step_size=step_size,
+        warmup_s=timings["warmup"],
+        sampling_s=timings["sampling"],
+        compile_s=compile_s,
+        n_devices=len(devs),
+    )
+
+
 def _arviz():
     # ArviZ 0.23 announces its 1.0 refactor with a FutureWarning on import; the API used
     # here (InferenceData, hdi, rhat, ess) is the 0.x one, pinned below 1 in pyproject.
@@ -526,10 +684,6 @@ def _arviz():
         import arviz
 
     return arviz
-
-
-def _no_info(state, info, adaptation_state):
-    return None
 
 
 def _summarise(az, idata, names, prior, chains, samples):

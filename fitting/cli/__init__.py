@@ -61,7 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def use_all_cpu_cores() -> None:
-    """Expose every CPU core as a JAX device (sweeps shard their batches over devices).
+    """Expose every CPU core as a JAX device (sweeps shard their batches over devices,
+    posterior sampling its chains).
 
     Must run before JAX initialises its backend; an explicit device count in XLA_FLAGS wins.
     """
@@ -82,8 +83,10 @@ _NO_COMPILATION = frozenset({"events"})
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        if argv and argv[0] in ("sweep", "phase-diagram"):
-            use_all_cpu_cores()
+        if argv and (
+            argv[0] in ("sweep", "phase-diagram") or (argv[0] == "fit" and "--posterior" in argv)
+        ):
+            use_all_cpu_cores()  # sweeps shard points, posterior sampling shards chains
         if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
             from ._distributed import initialize_from_argv
 
