@@ -197,6 +197,43 @@ def _resolve_priors(free, priors, sample_noise) -> dict[str, Prior]:
     return out
 
 
+# ---------------------------------------------------------------------- diagnostics
+def samples_in_slips(t, onset, period, slip_duration) -> int:
+    """How many of the times ``t`` fall inside a slip of a limit cycle whose slips begin at
+    ``onset + m·period`` (any integer m) and last ``slip_duration``."""
+    phase = np.mod(np.asarray(t, float) - onset, period)
+    return int(np.count_nonzero(phase < slip_duration))
+
+
+def unresolved_series(problem, theta) -> list[str]:
+    """Warnings for force and deflection series with no sample inside a slip of the model
+    at θ. Such a series sees only stick ramps; a ramp raised by ΔF0 is the same ramp moved
+    in time by ΔF0·M g/(k V), so F0 and the series' time origin are tied, held only where a
+    sample would cross a slip: a box with steep walls, which NUTS crosses in many small
+    steps, with divergences."""
+    out = problem.evaluate(theta)
+    values = problem.nuisance_values(theta)
+    messages = []
+    for k, n in enumerate(problem.nuisances):
+        c = problem.curves[n.curve]
+        if n.name != "t_offset" or c.kind not in ("force_series", "deflection_series"):
+            continue
+        f, j = problem._where[n.curve]
+        block = out[problem.families[f].name]
+        period, slip = float(block["period"][j]), float(block["slip_duration"][j])
+        if not (math.isfinite(period) and math.isfinite(slip) and period > 0 and slip > 0):
+            continue
+        if samples_in_slips(c.x, values[k], period, slip) == 0:
+            spacing = float(np.median(np.diff(np.sort(c.x)))) if c.x.size > 1 else math.nan
+            messages.append(
+                f"{c.file}: no sample falls inside a slip of the fitted model (slips last "
+                f"{slip:.3g} s, samples are {spacing:.3g} s apart): F0 and this series' time "
+                "origin are tied, and NUTS needs many small steps; give the series at a "
+                "resolution finer than the slip, or fix F0"
+            )
+    return messages
+
+
 # ---------------------------------------------------------------------- result
 @dataclasses.dataclass
 class PosteriorResult:
@@ -453,6 +490,8 @@ def sample_posterior(
     )
     reported = list(free) + (["noise_scale"] if sample_noise else [])
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
+    if "F0" in free:
+        messages = unresolved_series(problem, theta_star) + messages
     summary.update(
         units={name: PARAM_UNITS.get(name, "") for name in reported},
         priors={name: str(prior[name]) for name in reported},

@@ -187,3 +187,61 @@ def test_cli_bad_posterior_flags_exit_2(tmp_path, flags, match, capsys):
     assert main(["fit", str(tmp_path / "d"), *flags]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "error" in err and match in err, err
+
+
+def test_samples_in_slips_counts_the_reference_slips():
+    """Against the reference trajectory: a sample is inside a slip where the plate moves."""
+    from fitting._posterior import samples_in_slips
+
+    cyc = ref.reference_cycle(**TRUE, k=K, M=M, V=3e-4)
+    t_onset = (TRUE["F0"] + TRUE["F1"]) * M * G / (K * 3e-4)
+    T, ts = cyc["period"], cyc["slip_duration"]
+    for step in (0.13 * ts, 0.9 * T / 7, 2.7 * ts):  # finer than a slip, coarser, between
+        t = t_onset + 0.0123 * ts + step * np.arange(int(3 * T / step))
+        moving = ref.reference_trajectory(**TRUE, k=K, M=M, V=3e-4, t=t)["v"] > 0
+        assert samples_in_slips(t, t_onset, T, ts) == np.count_nonzero(moving), step
+
+
+@pytest.mark.parametrize("loss", ["l2", "student-t"])
+def test_log_likelihood_is_the_stated_density(loss):
+    """Differences of log L between noise scales and residual vectors equal those of
+    scipy's normal and Student-t (ν = 4) log densities of the residuals at scale s."""
+    import jax.numpy as jnp
+    from scipy import stats
+
+    from fitting._posterior import STUDENT_NU, _log_likelihood
+
+    rng = np.random.default_rng(3)
+    dist = stats.norm if loss == "l2" else stats.t(STUDENT_NU)
+    cases = [(rng.standard_normal(30) * a, s) for a, s in ((1.0, 1.0), (3.0, 0.7), (0.2, 2.5))]
+    ours = [float(_log_likelihood(jnp.asarray(r), jnp.log(s), loss)) for r, s in cases]
+    theirs = [float(np.sum(dist.logpdf(r / s)) - r.size * np.log(s)) for r, s in cases]
+    assert np.allclose(np.diff(ours), np.diff(theirs), rtol=1e-12, atol=1e-9)
+
+
+def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsys):
+    """End to end: `granfric fit --posterior --loss student-t --json --out` on one curve;
+    a run this short must warn (too few effective draws) on stderr, not hide it."""
+    import json
+
+    import arviz
+
+    from fitting.cli import main
+
+    _write(tmp_path / "d", _slip_curves()[1:])
+    out = tmp_path / "out"
+    argv = ["fit", str(tmp_path / "d"), "--posterior", "--loss", "student-t", "--json"]
+    argv += ["--quiet", "--chains", "2", "--samples", "20", "--warmup", "20", "--out", str(out)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    post = json.loads(captured.out)["posterior"]
+    assert post["draws"] == 40 and post["settings"]["loss"] == "student-t"
+    assert post["noise_scale_sampled"]  # not l2: s is sampled
+    for key in ("mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk"):
+        assert set(post[key]) == {*FREE, "noise_scale"}, key
+    assert "granfric fit: warning: only" in captured.err  # ess far below 100 per chain
+    idata = arviz.from_netcdf(out / "posterior.nc")
+    assert idata.posterior["alpha"].shape == (2, 20)
+    for name in ("posterior_corner.png", "posterior_trace.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((out / "posterior.json").read_text())["draws"] == 40
