@@ -37,6 +37,7 @@ from granfric._params import paper_params_dict
 
 from ._data import Dataset
 from ._residuals import FAMILIES, FAMILY_OF_KIND, Nuisance, huber_residual
+from ._residuals._base import PENALTY, TimeResolvedResidual
 
 #: Friction parameters a fit may free, in θ order, with their units.
 PARAM_NAMES = ("alpha", "b", "F0", "F1", "n")
@@ -254,7 +255,7 @@ class FitProblem:
         traj_at = np.cumsum([0] + [len(fam.trajectory_apparatus) for fam in families])
         nuis_index = [jnp.asarray(ix) for ix in self._nuis_index]
         n_free = self.n_free
-        xs = tuple(jnp.asarray(fam.xs) for fam in families)
+        xs = tuple(jnp.asarray(fam.xs, jnp.float64) for fam in families)
 
         def raw(theta, xs, nuis_start, nuis_unit):
             """Each family's block (its ``evaluate``) at θ, keyed by family name. With ``xs``
@@ -291,10 +292,11 @@ class FitProblem:
         def residuals(theta, huber_scale, nuis_start, nuis_unit):
             return huber_residual(flat(raw(theta, xs, nuis_start, nuis_unit)), huber_scale)
 
-        def model(theta, nuis_start, nuis_unit, huber_scale, with_jacobian):
-            """(r, J, blocks) at the data x: J = ∂r/∂θ (forward mode) when ``with_jacobian``,
-            else zeros. One program for both, so a process traces, compiles (and, with the
-            cache on, stores) one executable; the branch not taken does not run."""
+        def model(theta, xs, nuis_start, nuis_unit, huber_scale, with_jacobian):
+            """(r, J, blocks) at ``xs`` (the data x for residuals): J = ∂r/∂θ (forward mode)
+            when ``with_jacobian``, else zeros. One program for both, and for model values at
+            other x (plots, the nuisance search), so a process traces, compiles (and, with
+            the cache on, stores) one executable; the branch not taken does not run."""
 
             def f(th):
                 out = raw(th, xs, nuis_start, nuis_unit)
@@ -313,14 +315,13 @@ class FitProblem:
 
         args = (
             jnp.asarray(self.theta0, jnp.float64),
+            xs,
             self._nuis_start,
             self._nuis_unit,
             jnp.asarray(math.inf, jnp.float64),
             jnp.asarray(False),
         )
         self._model = gf_exported.exported_jit(model, args, self._program_key(), "fit-model")
-        self._raw = None  # built on first use: model values at x other than the data's
-        self._raw_traceable = raw
         self._residuals_traceable = residuals
         self._xs = xs
 
@@ -344,9 +345,10 @@ class FitProblem:
         digest.update(repr(settings).encode())
         return digest.hexdigest()
 
-    def _call_model(self, theta, huber_scale, with_jacobian):
+    def _call_model(self, theta, huber_scale, with_jacobian, xs=None):
         return self._model(
             jnp.asarray(theta, jnp.float64),
+            self._xs if xs is None else tuple(jnp.asarray(x, jnp.float64) for x in xs),
             self._nuis_start,
             self._nuis_unit,
             jnp.asarray(huber_scale, jnp.float64),
@@ -361,13 +363,7 @@ class FitProblem:
         ``xs``: one array per family (its ``xs`` shape), the x at which model values are
         wanted; default the data x.
         """
-        if xs is None:
-            out = self._call_model(theta, math.inf, False)[2]
-        else:
-            if self._raw is None:
-                self._raw = jax.jit(self._raw_traceable)
-            xs = tuple(jnp.asarray(x) for x in xs)
-            out = self._raw(jnp.asarray(theta), xs, self._nuis_start, self._nuis_unit)
+        out = self._call_model(theta, math.inf, False, xs)[2]
         return {name: {k: np.asarray(v) for k, v in block.items()} for name, block in out.items()}
 
     def _flat(self, out) -> np.ndarray:
@@ -418,56 +414,125 @@ class FitProblem:
         model period (at θ's parameters, ``grid`` points), then on a finer grid (``refine``
         points) over the best coarse cell; each one searched over a window (a slip-onset
         offset τ0) on a grid over ±30 % of the start's slip duration; an additive y offset
-        (a position curve's x offset) is then set to the mean misfit. Curves are independent
-        given the friction parameters, so one evaluation scores a grid point for all curves.
+        (a position curve's x offset) is then set to the mean misfit.
+
+        The friction parameters are fixed during the search, and a period or window
+        nuisance only shifts its curve's x (``Nuisance``), so the model is evaluated once,
+        on a dense grid (one period, or the window's span of x), and every candidate of
+        every curve is scored from that grid by linear interpolation (``_scan_shifts``):
+        three model evaluations in all, whatever the grid. The least-squares fit that
+        follows polishes the start.
         """
         theta = np.array(theta, float)
         nf = self.n_free
         if not self.nuisances:
             return theta
-        curve = np.array([n.curve for n in self.nuisances])
         primary = np.array([n.search != "mean" for n in self.nuisances])
-        window = np.array([n.search == "window" for n in self.nuisances])
-        centred = {n.curve for n in self.nuisances if n.search == "mean"}
         out = self.evaluate(theta)
-        period = np.array(
-            [out[self.families[self._where[i][0]].name]["period"][self._where[i][1]] for i in curve]
-        )
-        unit = np.array([n.unit for n in self.nuisances])
-        span = np.where(window, 0.6, np.nan_to_num(period, nan=1.0) / unit)
-
-        def score(u):
-            th = theta.copy()
-            th[nf:][primary] = u[primary]
-            out = self.evaluate(th)
-            cost, mean_y = np.empty(curve.size), np.empty(curve.size)
-            for k, i in enumerate(curve):
-                r, r_y = self._curve_residuals(out, i)
-                ssq = float(np.sum(r**2))
-                cost[k] = ssq - np.sum(r) ** 2 / r.size if i in centred else ssq
-                mean_y[k] = float(np.mean(r_y))
-            return cost, mean_y
-
-        base = theta[nf:].copy()
-        best_u, best_cost = base.copy(), np.full(base.size, np.inf)
-
-        def scan(offsets):
-            nonlocal best_u, best_cost
-            for off in offsets:
-                u = base + off
-                cost, _ = score(u)
-                take = primary & (cost < best_cost)
-                best_u = np.where(take, u, best_u)
-                best_cost = np.where(take, cost, best_cost)
-
-        scan([np.where(window, frac - 0.5, frac) * span for frac in np.arange(grid) / grid])
-        base = best_u.copy()
-        scan([frac * span / grid for frac in np.linspace(-1.0, 1.0, refine)])
-        theta[nf:][primary] = best_u[primary]
-        _, mean_y = score(theta[nf:])
+        best = self._scan_shifts(theta, out, grid, refine)
+        theta[nf:][primary] = best[primary]
+        out = self.evaluate(theta)
         for k in np.flatnonzero(~primary):
-            theta[nf + k] -= mean_y[k] / self.nuisances[k].unit
+            _, r_y = self._curve_residuals(out, self.nuisances[k].curve)
+            theta[nf + k] -= float(np.mean(r_y)) / self.nuisances[k].unit
         return theta
+
+    def _shift_samples(self, theta, out, grid):
+        """Model values on a dense grid of each shift nuisance's curve.
+
+        Returns ``(samples, values)``: per nuisance number k (period or window search) the
+        grid — model phases 0..T since a slip onset (period) or the model's time since the
+        onset, x + τ0 (window) — and the curve's model ``y_model`` there (NaN where the
+        model fails), for the curves that stick-slip at θ (the others keep their start).
+        One model evaluation, at θ, with the grid written into each curve's row of ``xs``."""
+        L = self.L
+        value = self.nuisance_values(theta)
+        xs = [np.array(x, float) for x in self._xs]
+        samples = {}
+        shifted = [n.curve for n in self.nuisances if n.search != "mean"]
+        for k, n in enumerate(self.nuisances):
+            if n.search == "mean":
+                continue
+            if shifted.count(n.curve) > 1:
+                raise ValueError(
+                    f"{self.curves[n.curve].file}: more than one period/window nuisance; the "
+                    "nuisance search scores one shift per curve"
+                )
+            f, j = self._where[n.curve]
+            fam = self.families[f]
+            if not isinstance(fam, TimeResolvedResidual):
+                raise TypeError(
+                    f"nuisance {n.name} of {self.curves[n.curve].file}: a {n.search} search "
+                    f"needs a time-resolved family, not {type(fam).__name__}"
+                )
+            block = out[fam.name]
+            T = float(block["period"][j])
+            S = float(block["slip_duration"][j])
+            if not (math.isfinite(T) and T > 0):
+                continue
+            if n.search == "period":
+                # Dense over the slip (a short part of the period), coarser over the stick.
+                S = S if math.isfinite(S) and 0 < S < T else T / 8
+                edge = min(1.25 * S, 0.5 * T)
+                half = L // 2
+                grid_ = np.r_[
+                    np.linspace(0.0, edge, half, endpoint=False), np.linspace(edge, T, L - half)
+                ]
+                xs[f][j] = value[k] + grid_
+            else:
+                # Every candidate τ0 is within ±0.3 unit (coarse) + one cell (refined).
+                x = fam.x[j][fam.mask[j]]
+                reach = 1.01 * n.unit * (0.3 + 0.6 / grid)
+                grid_ = np.linspace(x.min() + value[k] - reach, x.max() + value[k] + reach, L)
+                xs[f][j] = grid_ - value[k]
+            samples[k] = (grid_, T)
+        if not samples:
+            return {}, {}
+        model = self.evaluate(theta, xs)
+        values = {}
+        for k in samples:
+            f, j = self._where[self.nuisances[k].curve]
+            y = np.array(model[self.families[f].name]["y_model"][j], float)
+            y[~np.isfinite(y)] = np.nan
+            values[k] = y
+        return samples, values
+
+    def _scan_shifts(self, theta, out, grid, refine) -> np.ndarray:
+        """Best θ entries of the period and window nuisances (others unchanged): the
+        coarse grid, then the refined one around its best cell, each candidate scored by
+        the curve's sum of squared weighted residuals (their variance × n where the curve
+        also has a y offset), its model interpolated from ``_shift_samples``."""
+        nf = self.n_free
+        base = np.array(theta[nf:], float)
+        samples, values = self._shift_samples(theta, out, grid)
+        centred = {n.curve for n in self.nuisances if n.search == "mean"}
+        for k, (grid_, T) in samples.items():
+            n = self.nuisances[k]
+            f, j = self._where[n.curve]
+            fam = self.families[f]
+            m = fam.mask[j]
+            x, y, sigma = fam.x[j][m], fam.y[j][m], fam.sigma[j][m]
+            window = n.search == "window"
+            span = 0.6 if window else T / n.unit
+            model_at = (grid_, T, values[k], window)
+
+            def cost(u, n=n, x=x, y=y, sigma=sigma, model_at=model_at):
+                v = n.start + n.unit * np.asarray(u)[:, None]  # candidates × points
+                r = (_shifted_model(x, v, *model_at) - y) / sigma
+                r = np.where(np.isfinite(r), r, PENALTY)
+                ssq = np.sum(r**2, axis=1)
+                if n.curve in centred:
+                    ssq = ssq - np.sum(r, axis=1) ** 2 / r.shape[1]
+                return ssq
+
+            frac = np.arange(grid) / grid
+            coarse = base[k] + (frac - 0.5 if window else frac) * span
+            c = cost(coarse)
+            best = int(np.argmin(c))
+            fine = coarse[best] + np.linspace(-1.0, 1.0, refine) * span / grid
+            cf = cost(fine)
+            base[k] = fine[int(np.argmin(cf))] if cf.min() < c[best] else coarse[best]
+        return base
 
     def _params_numpy(self, theta) -> gf.FrictionParams:
         values = dict(self.start)
@@ -503,6 +568,23 @@ class FitProblem:
         xs[f] = fam.plot_xs(j)
         out = self.evaluate(theta, xs)
         return fam.model_curve(out[fam.name], j, self._params_numpy(theta))
+
+
+def _shifted_model(x, value, grid, period, y_grid, window):
+    """A curve's model at data x for candidate shift nuisance values ``value`` (column),
+    linearly interpolated from its model ``y_grid`` on ``grid`` (``_shift_samples``).
+
+    Window (τ0): the model at x is the grid's at x + τ0 (NaN outside the grid). Period
+    (time offset c): the model at x is the grid's at the phase (x − c) mod T, plus one
+    per-period increment (the grid's last value minus its first: V T for a position, 0 for
+    the periodic kinds) for each whole period in x − c.
+    """
+    if window:
+        return np.interp(x + value, grid, y_grid, left=np.nan, right=np.nan)
+    rel = x - value
+    cycles = np.floor(rel / period)
+    drift = y_grid[-1] - y_grid[0]
+    return np.interp(rel - cycles * period, grid, y_grid) + cycles * drift
 
 
 def _si_unit(kind: str) -> str:

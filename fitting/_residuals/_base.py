@@ -66,6 +66,12 @@ class Nuisance:
     its curve is then scored by the variance of its residuals). ``unit_from`` names the
     cycle observable of its curve, at the start's parameters, that becomes ``unit``
     (``"period"``, ``"slip_duration"``), or is None for a fixed unit.
+
+    The search scores candidates by interpolation, and so relies on what a period or window
+    nuisance does to its curve's model values ``y_model`` (a time-resolved family's): a
+    period nuisance c makes them a function of x − c, periodic in one model period up to a
+    constant increment per period; a window nuisance τ0 makes them a function of x + τ0.
+    A curve has at most one of the two.
     """
 
     curve: int  # index into the problem's curves
