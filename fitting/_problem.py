@@ -134,6 +134,7 @@ class FitProblem:
         for c in self.curves:
             _check_values(c, self.g)
         self._build_families()
+        self._memo = {}
         self._nuis_start = np.zeros(len(self.nuisances) + 1)
         self._nuis_unit = np.zeros(len(self.nuisances) + 1)
         self._build_functions()
@@ -345,8 +346,24 @@ class FitProblem:
         digest.update(repr(settings).encode())
         return digest.hexdigest()
 
+    #: Model calls at the data x remembered (a fit asks for the same θ several times: the
+    #: loss before and after the nuisance re-grid, the final Jacobian, the summaries).
+    _MEMO_SIZE = 4
+
     def _call_model(self, theta, huber_scale, with_jacobian, xs=None):
-        return self._model(
+        theta = np.asarray(theta, np.float64)
+        key = None
+        if xs is None:
+            key = (
+                theta.tobytes(),
+                float(huber_scale),
+                bool(with_jacobian),
+                self._nuis_start.tobytes(),
+                self._nuis_unit.tobytes(),
+            )
+            if key in self._memo:
+                return self._memo[key]
+        out = self._model(
             jnp.asarray(theta, jnp.float64),
             self._xs if xs is None else tuple(jnp.asarray(x, jnp.float64) for x in xs),
             self._nuis_start,
@@ -354,6 +371,11 @@ class FitProblem:
             jnp.asarray(huber_scale, jnp.float64),
             jnp.asarray(bool(with_jacobian)),
         )
+        if key is not None:
+            if len(self._memo) >= self._MEMO_SIZE:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[key] = out
+        return out
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, theta, xs=None) -> dict:
