@@ -250,7 +250,13 @@ class FitProblem:
                 return None
             return gf.Apparatus(k=a[:, 0], M=a[:, 1], V=a[:, 2], g=jnp.full(a.shape[0], g))
 
-        cycle_apps = apparatus([fam.cycle_apparatus for fam in families])
+        # Each distinct apparatus is solved once: a period and an amplitude curve at the same
+        # (k, M, V), or a time-resolved curve at a point of a *_vs_V curve, share one cycle.
+        all_cycle_rows = np.concatenate([fam.cycle_apparatus for fam in families])
+        unique_rows, cycle_of_row = np.unique(all_cycle_rows, axis=0, return_inverse=True)
+        cycle_of_row = jnp.asarray(cycle_of_row.reshape(-1))
+        cycle_apps = apparatus([unique_rows])
+        self.n_cycles = (len(all_cycle_rows), len(unique_rows))  # (needed, solved)
         traj_apps = apparatus([fam.trajectory_apparatus for fam in families])
         cycle_at = np.cumsum([0] + [len(fam.cycle_apparatus) for fam in families])
         traj_at = np.cumsum([0] + [len(fam.trajectory_apparatus) for fam in families])
@@ -264,6 +270,7 @@ class FitProblem:
             what is wanted (plots, grids)."""
             p = self.params_of(theta)
             cycles = jax.vmap(lambda a: cycle_fn(p, a))(cycle_apps)
+            cycles = jax.tree.map(lambda a: a[cycle_of_row], cycles)
             nuis = nuis_start + nuis_unit * jnp.concatenate([theta[n_free:], jnp.zeros(1)])
             cyc = [_rows(cycles, cycle_at[f], cycle_at[f + 1]) for f in range(len(families))]
             nus = [nuis[ix] for ix in nuis_index]
