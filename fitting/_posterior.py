@@ -67,6 +67,8 @@ HUBER_C = 1.345
 #: Diagnostics that trigger a warning.
 RHAT_MAX = 1.01
 ESS_PER_CHAIN_MIN = 100
+#: Shortest warmup holding Stan's default adaptation windows (75 + 25 + 50 steps).
+WARMUP_MIN = 150
 LOSSES = ("l2", "huber", "student-t")
 
 
@@ -492,6 +494,12 @@ def sample_posterior(
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
     if "F0" in free:
         messages = unresolved_series(problem, theta_star) + messages
+    if 0 < warmup < WARMUP_MIN:
+        messages.insert(
+            0,
+            f"warmup of {warmup} steps is shorter than the {WARMUP_MIN} of the adaptation's "
+            "windows (75 fast + 25 slow + 50 fast): the step size may be far from tuned",
+        )
     summary.update(
         units={name: PARAM_UNITS.get(name, "") for name in reported},
         priors={name: str(prior[name]) for name in reported},
@@ -512,6 +520,8 @@ def sample_posterior(
             devices=run.n_devices,
             compile_s=run.compile_s,
             leapfrog_per_draw=float(np.mean(n_steps)),
+            leapfrog_per_warmup_step=run.warmup_leapfrog,
+            warmup_divergences=run.warmup_divergences,
             warmup_s=t_warm,
             sampling_s=t_samp,
             total_s=time.monotonic() - t_begin,
@@ -532,6 +542,8 @@ class _ChainRun:
     sampling_s: float
     compile_s: float
     n_devices: int
+    warmup_leapfrog: float  # mean leapfrog steps per warmup step
+    warmup_divergences: int
 
 
 #: Steps per call of the compiled chunk program (warmup and sampling alike); a shorter
@@ -679,6 +691,7 @@ def _run_chains(
         return jax.tree.unflatten(out_tree, compiled[g](*placed))
 
     records = []
+    warm_steps, warm_div = [], []
     timings = {}
     for phase, lo, hi, desc in (
         ("warmup", 0, warmup, "NUTS warmup (steps per chain)"),
@@ -699,7 +712,9 @@ def _run_chains(
                 rec = [jax.tree.map(lambda x, n=b - a: np.asarray(x)[:, :n], o[1]) for o in outs]
                 records.append(jax.tree.map(lambda *xs: np.concatenate(xs), *rec))
             else:
-                jax.block_until_ready(carries)
+                for o in outs:
+                    warm_steps.append(np.asarray(o[1][3])[:, : b - a])
+                    warm_div.append(np.asarray(o[1][2])[:, : b - a])
             bar.update(b - a)
         bar.close()
         timings[phase] = time.monotonic() - t
@@ -712,6 +727,10 @@ def _run_chains(
         sampling_s=timings["sampling"],
         compile_s=compile_s,
         n_devices=len(devs),
+        warmup_leapfrog=float(np.mean(np.concatenate(warm_steps, axis=None)))
+        if warm_steps
+        else 0.0,
+        warmup_divergences=int(sum(np.sum(d) for d in warm_div)),
     )
 
 
@@ -727,9 +746,13 @@ def _arviz():
 
 def _summarise(az, idata, names, prior, chains, samples):
     post = idata.posterior
-    hdi = az.hdi(idata, hdi_prob=0.95, var_names=names)
-    rhat = az.rhat(idata, var_names=names)
-    ess = az.ess(idata, var_names=names, method="bulk")
+    with warnings.catch_warnings(), np.errstate(divide="ignore", invalid="ignore"):
+        # a chain that never moved has zero variance: ArviZ divides by it; the failed
+        # diagnostic is reported below in words instead
+        warnings.simplefilter("ignore", RuntimeWarning)
+        hdi = az.hdi(idata, hdi_prob=0.95, var_names=names)
+        rhat = az.rhat(idata, var_names=names)
+        ess = az.ess(idata, var_names=names, method="bulk")
     div = int(np.asarray(idata.sample_stats["diverging"]).sum())
     out = dict(mean={}, sd={}, hdi_95={}, prior_95={}, rhat={}, ess_bulk={})
     for name in names:
@@ -746,7 +769,12 @@ def _summarise(az, idata, names, prior, chains, samples):
     if chains < 2:
         messages.append("one chain: R-hat cannot be computed; run --chains 2 or more")
     for name in names:
-        if chains >= 2 and not (out["rhat"][name] or math.inf) <= RHAT_MAX:
+        if chains >= 2 and out["rhat"][name] is None:
+            messages.append(
+                f"R-hat of {name} cannot be computed (a chain did not move); "
+                "run longer (--warmup, --samples)"
+            )
+        elif chains >= 2 and not out["rhat"][name] <= RHAT_MAX:
             messages.append(
                 f"R-hat of {name} is {out['rhat'][name]:.3f} > {RHAT_MAX}: "
                 "the chains disagree; run longer (--warmup, --samples)"

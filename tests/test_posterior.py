@@ -240,6 +240,7 @@ def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsy
     for key in ("mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk"):
         assert set(post[key]) == {*FREE, "noise_scale"}, key
     assert "granfric fit: warning: only" in captured.err  # ess far below 100 per chain
+    assert "warmup of 20 steps is shorter than the 150" in captured.err
     idata = arviz.from_netcdf(out / "posterior.nc")
     assert idata.posterior["alpha"].shape == (2, 20)
     for name in ("posterior_corner.png", "posterior_trace.png"):
