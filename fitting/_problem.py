@@ -39,6 +39,9 @@ from ._data import Dataset
 from ._residuals import FAMILIES, FAMILY_OF_KIND, Nuisance, huber_residual
 from ._residuals._base import PENALTY, TimeResolvedResidual
 
+#: Fewest points of the dense model grid the nuisance search interpolates (per curve).
+MIN_SHIFT_SAMPLES = 256
+
 #: Friction parameters a fit may free, in θ order, with their units.
 PARAM_NAMES = ("alpha", "b", "F0", "F1", "n")
 PARAM_UNITS = {"alpha": "1/s", "b": "kg/s", "F0": "Mg", "F1": "Mg", "n": ""}
@@ -440,9 +443,10 @@ class FitProblem:
 
         The friction parameters are fixed during the search, and a period or window
         nuisance only shifts its curve's x (``Nuisance``), so the model is evaluated once,
-        on a dense grid (one period, or the window's span of x), and every candidate of
-        every curve is scored from that grid by linear interpolation (``_scan_shifts``):
-        three model evaluations in all, whatever the grid. The least-squares fit that
+        on a dense grid (one period, or the window's span of x; at least
+        ``MIN_SHIFT_SAMPLES`` points), and every candidate of every curve is scored from
+        that grid by linear interpolation (``_scan_shifts``): three model evaluations in
+        all for curves of 256 points or more, whatever the grid. The least-squares fit that
         follows polishes the start.
         """
         theta = np.array(theta, float)
@@ -466,11 +470,15 @@ class FitProblem:
         grid — model phases 0..T since a slip onset (period) or the model's time since the
         onset, x + τ0 (window) — and the curve's model ``y_model`` there (NaN where the
         model fails), for the curves that stick-slip at θ (the others keep their start).
-        One model evaluation, at θ, with the grid written into each curve's row of ``xs``."""
+        Model evaluations at θ with the grid written into each curve's row of ``xs``: one,
+        or several interleaved passes where the rows are shorter than the grid."""
         L = self.L
+        # Each evaluation gives L model values per curve; short curves take several passes,
+        # interleaved, so that every grid has at least MIN_SHIFT_SAMPLES points.
+        passes = max(1, -(-MIN_SHIFT_SAMPLES // L)) if L else 1
+        P = passes * L
         value = self.nuisance_values(theta)
-        xs = [np.array(x, float) for x in self._xs]
-        samples = {}
+        samples, rows = {}, {}
         shifted = [n.curve for n in self.nuisances if n.search != "mean"]
         for k, n in enumerate(self.nuisances):
             if n.search == "mean":
@@ -496,27 +504,30 @@ class FitProblem:
                 # Dense over the slip (a short part of the period), coarser over the stick.
                 S = S if math.isfinite(S) and 0 < S < T else T / 8
                 edge = min(1.25 * S, 0.5 * T)
-                half = L // 2
+                half = P // 2
                 grid_ = np.r_[
-                    np.linspace(0.0, edge, half, endpoint=False), np.linspace(edge, T, L - half)
+                    np.linspace(0.0, edge, half, endpoint=False), np.linspace(edge, T, P - half)
                 ]
-                xs[f][j] = value[k] + grid_
+                row = value[k] + grid_
             else:
                 # Every candidate τ0 is within ±0.3 unit (coarse) + one cell (refined).
                 x = fam.x[j][fam.mask[j]]
                 reach = 1.01 * n.unit * (0.3 + 0.6 / grid)
-                grid_ = np.linspace(x.min() + value[k] - reach, x.max() + value[k] + reach, L)
-                xs[f][j] = grid_ - value[k]
+                grid_ = np.linspace(x.min() + value[k] - reach, x.max() + value[k] + reach, P)
+                row = grid_ - value[k]
             samples[k] = (grid_, T)
-        if not samples:
-            return {}, {}
-        model = self.evaluate(theta, xs)
-        values = {}
-        for k in samples:
-            f, j = self._where[self.nuisances[k].curve]
-            y = np.array(model[self.families[f].name]["y_model"][j], float)
-            y[~np.isfinite(y)] = np.nan
-            values[k] = y
+            rows[k] = row
+        values = {k: np.full(P, np.nan) for k in samples}
+        for p in range(passes if samples else 0):
+            xs = [np.array(x, float) for x in self._xs]
+            for k in samples:
+                f, j = self._where[self.nuisances[k].curve]
+                xs[f][j] = rows[k][p::passes]
+            model = self.evaluate(theta, xs)
+            for k in samples:
+                f, j = self._where[self.nuisances[k].curve]
+                y = np.array(model[self.families[f].name]["y_model"][j], float)
+                values[k][p::passes] = np.where(np.isfinite(y), y, np.nan)
         return samples, values
 
     def _scan_shifts(self, theta, out, grid, refine) -> np.ndarray:
