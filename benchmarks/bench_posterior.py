@@ -7,8 +7,10 @@ temporary directory: period_vs_V and amplitude_vs_V at k = 134.7 N/m, period_vs_
 k = 1077 N/m, the three slip_velocity curves every 10th point, the first 80 samples of the
 force series).
 Requirement: <= 10 minutes on 2 cores. Also printed: what one gradient of the log
-posterior costs (compiled, forward mode, one position) and how many leapfrog steps a draw
-takes (mean over all draws), from the report's ``posterior.timings``.
+posterior costs (compiled, forward mode, one position), how many leapfrog steps a draw
+takes (mean over all draws) and where the time goes (fit, compiling the one sampler
+program, warmup, sampling), from the report's ``posterior.timings``. The chains run in two
+groups, one per CPU core (docs/fitting.md, "Posterior sampling").
 """
 
 from __future__ import annotations
@@ -101,14 +103,18 @@ def main():
         f"{'PASS' if elapsed <= 600 else 'FAIL'}"
     )
     print(
-        f"  least-squares fit {report['elapsed_s']:.1f} s, warmup (incl. compile) "
-        f"{tm['warmup_s']:.1f} s, sampling (incl. compile) {tm['sampling_s']:.1f} s"
+        f"  least-squares fit {report['elapsed_s']:.1f} s, compiling the sampler "
+        f"{tm['compile_s']:.1f} s (one program, for {tm['devices']} devices in parallel), "
+        f"warmup {tm['warmup_s']:.1f} s, sampling {tm['sampling_s']:.1f} s"
     )
     print(
         f"  one gradient of the log posterior: {1e3 * tm['gradient_s']:.1f} ms "
         f"({report['n_points']} points, forward mode, one position)"
     )
-    print(f"  leapfrog steps per draw: {tm['leapfrog_per_draw']:.1f} (mean over all draws)")
+    print(
+        f"  leapfrog steps per draw: {tm['leapfrog_per_draw']:.1f} (mean over all draws), "
+        f"per warmup step {tm['leapfrog_per_warmup_step']:.1f}"
+    )
     print(f"  divergences {post['divergences']}, draws {post['draws']}")
     for name in post["mean"]:
         print(
