@@ -73,20 +73,25 @@ def bench_gradient(dataset, repeats=20):
     problem.residuals(theta)
     problem.value_and_jacobian(theta)
 
+    # Each repeat at a new θ (a 1e-9 step in log α): FitProblem remembers its last few
+    # model calls, and a repeated θ would time the memo, not the model.
+    step = np.zeros_like(theta)
+    step[0] = 1e-9
+
     def timed(fn):
         best = np.inf
-        for _ in range(repeats):
+        for i in range(repeats):
             t = time.perf_counter()
-            fn()
+            fn(theta + (i + 1) * step)
             best = min(best, time.perf_counter() - t)
         return best
 
-    def loss():
-        r = problem.residuals(theta)
+    def loss(th):
+        r = problem.residuals(th)
         return 0.5 * r @ r
 
-    def loss_and_grad():
-        r, J = problem.value_and_jacobian(theta)
+    def loss_and_grad(th):
+        r, J = problem.value_and_jacobian(th)
         return 0.5 * r @ r, J.T @ r
 
     return timed(loss), timed(loss_and_grad), problem.theta0.size
