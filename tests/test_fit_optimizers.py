@@ -30,7 +30,8 @@ def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
     assert result.settings["optimizer"] == optimizer
     for name in free:
         # Well inside one standard error of the Levenberg-Marquardt result.
-        assert abs(result.params[name] - reference.params[name]) < 0.2 * reference.stderr[name], name
+        diff = abs(result.params[name] - reference.params[name])
+        assert diff < 0.2 * reference.stderr[name], name
     assert result.loss <= reference.loss * (1 + 1e-3)
 
 
