@@ -61,6 +61,8 @@ def _check_values(curve, g):
     """Refuse non-finite values, and force or deflection series with absurd forces, before
     anything is fitted: such data gives non-finite residuals, not a fit."""
     x, y = np.asarray(curve.x, float), np.asarray(curve.y, float)
+    if x.size == 0:
+        raise ValueError(f"{curve.file}: the curve has no points; expected at least one")
     bad = ~(np.isfinite(x) & np.isfinite(y))
     if bad.any():
         i = int(np.argmax(bad))

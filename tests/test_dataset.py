@@ -693,3 +693,15 @@ SHARED = Path("/work/shared/data/colas2019")
 def test_colas2019_files_are_the_shared_recordings():
     for source in SHARED.glob("*.csv.gz"):
         assert (DATA / "colas2019" / source.name).read_bytes() == source.read_bytes()
+
+
+def test_fit_problem_refuses_an_empty_curve_by_name():
+    """A window cut outside a recording's time range leaves no points: a clear error
+    naming the curve, before anything is traced."""
+    import fitting
+
+    ds = fitting.load_dataset(DATA / "synthetic")
+    c = ds.curve("force_series_fig2.csv")
+    empty = dataclasses.replace(c, x=c.x[:0], y=c.y[:0])
+    with pytest.raises(ValueError, match=r"force_series_fig2\.csv: the curve has no points"):
+        fitting.FitProblem(dataclasses.replace(ds, curves=(empty,)))
