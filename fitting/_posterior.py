@@ -570,9 +570,8 @@ def _run_chains(
     Welford estimate), written here from blackjax's public pieces rather than with
     ``blackjax.window_adaptation`` so that warmup and sampling run through ONE compiled
     program (a chunk of ``CHUNK`` steps whose per-step inputs say whether to adapt): one
-    compilation instead of two, and progress during the warmup too. Chains are vmapped on
-    each device and split over devices with ``jax.shard_map``: each device's while loops
-    stop when its own chains are done (no cross-device collective per leapfrog step).
+    compilation instead of two, and progress during the warmup too. Chains are vmapped
+    within a group, one group per device (see the comment at the compilation below).
     """
     import blackjax
     from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
@@ -676,19 +675,20 @@ def _run_chains(
     flat_chunk = jax.jit(jax.extend.core.jaxpr_as_fun(closed))
     out_tree = jax.tree.structure(out_shape)
 
+    def placed_args(g, lo, hi):
+        """The flat arguments of group g's chunk of steps lo..hi, on its device."""
+        flat = jax.tree.leaves((carries[g], args_for(g, lo, hi)))
+        return [jax.device_put(x, devs[g]) for x in flat]
+
     def compile_for(g):
-        flat_args = jax.tree.leaves((carries[g], args_for(g, 0, min(CHUNK, n_total))))
-        placed = [jax.device_put(x, devs[g]) for x in flat_args]
-        return flat_chunk.lower(*placed).compile()
+        return flat_chunk.lower(*placed_args(g, 0, min(CHUNK, n_total))).compile()
 
     with concurrent.futures.ThreadPoolExecutor(len(devs)) as pool:
         compiled = list(pool.map(compile_for, range(len(devs))))
     compile_s = time.monotonic() - t0
 
     def run_chunk(g, lo, hi):
-        flat_args = jax.tree.leaves((carries[g], args_for(g, lo, hi)))
-        placed = [jax.device_put(x, devs[g]) for x in flat_args]
-        return jax.tree.unflatten(out_tree, compiled[g](*placed))
+        return jax.tree.unflatten(out_tree, compiled[g](*placed_args(g, lo, hi)))
 
     records = []
     warm_steps, warm_div = [], []
