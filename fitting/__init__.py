@@ -40,6 +40,7 @@ _FIT_NAMES = {
     "PosteriorWarning": "._posterior",
     "Prior": "._posterior",
     "write_posterior": "._posterior",
+    "sample_event_posterior": "._event_posterior",
 }
 
 

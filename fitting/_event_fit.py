@@ -72,6 +72,10 @@ WINDOW_MARGIN = 0.25
 #: (α √(M/k) = 1.32, b/√(M k) = 0.32), so a start suits any rig.
 START_ALPHA_TILDE = 1.32
 START_B_TILDE = 0.32
+#: Tolerance of "the recorded slip re-stuck", in units of V, for the posterior's
+#: likelihood (``_evaluate`` with ``slide_on``): a model slip that does not re-stick has a
+#: smallest velocity v_min > 0 after its fastest, weighted as a residual v_min / this.
+RESTICK_VELOCITY_SD = 0.1
 #: |F/(M g)| beyond which a recording is rejected: no friction force is a thousand weights.
 ABSURD_FORCE = 1e3
 
@@ -341,12 +345,20 @@ class EventProblem:
         )
 
 
-@functools.partial(jax.jit, static_argnames=("free",))
-def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free):
+@functools.partial(jax.jit, static_argnames=("free", "slide_on"))
+def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free, slide_on=False):
     """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
     events, in one compiled function (module level: problems of one shape share it). A
     trial step pays for the Jacobian too, cheaper than a second compilation of the model
-    (tens of seconds on 2 cores)."""
+    (tens of seconds on 2 cores).
+
+    ``ok`` says the model slip re-stuck and its force is finite; a slip that did not gets
+    the residual ``PENALTY`` — unless ``slide_on``, where its force is the sliding
+    continuation (``_threshold_slip_force``), continuous across the re-stick boundary, and
+    ``ok`` says only that the force is defined (the posterior's likelihood); each event's
+    residuals then end with one more, its re-stick residual: the model slip's smallest
+    velocity after its fastest (0 when it re-sticks; ``_threshold_slip_force``) over
+    ``RESTICK_VELOCITY_SD``, so r and the Jacobian blocks have K + 1 columns."""
     nf = len(free)
     opts = SolverOptions(adjoint=diffrax.ForwardMode())
 
@@ -361,18 +373,26 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free
         p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
         a = gf.Apparatus(k=k, M=M, V=V, g=grav)
         F_on = v["F0"] + jnp.exp(ge[nf])
-        return _threshold_slip_force(p, a, F_on, tau_e - shift_e * jnp.tanh(ge[nf + 1]), opts)
+        tau_model = tau_e - shift_e * jnp.tanh(ge[nf + 1])
+        return _threshold_slip_force(p, a, F_on, tau_model, opts, slide_on=slide_on)
 
     g = theta[:nf]
     e = theta[nf:].reshape(-1, 2)
 
     def one(e_i, k, M, V, grav, shift_e, tau_e, y_e, mask_e, w_e):
         def f(ge):
-            F, T, status = event_model(ge, k, M, V, grav, shift_e, tau_e)
-            ok = (status == 0) & jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
+            out = event_model(ge, k, M, V, grav, shift_e, tau_e)
+            F, T, status = out[:3]
+            ok = jnp.all(jnp.isfinite(jnp.where(mask_e, F, 0.0)))
+            if not slide_on:
+                ok = ok & (status == 0)
             r = jnp.where(mask_e, (jnp.where(ok, F, y_e) - y_e) * w_e, 0.0)
             r = jnp.where(ok, r, jnp.where(mask_e, PENALTY, 0.0))
             r = huber_residual(r, scale)
+            if slide_on:
+                # the re-stick residual rides along as one more row (see docstring)
+                v_min = jnp.where(ok, jnp.maximum(out[3], 0.0), 0.0)
+                r = jnp.concatenate([r, (v_min / RESTICK_VELOCITY_SD)[None]])
             return r, (r, ok, F, T)
 
         J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))

@@ -815,7 +815,7 @@ def _bar(enabled, total, desc):
 
 # ---------------------------------------------------------------------- output
 def _label(name):
-    unit = PARAM_UNITS.get(name, "")
+    unit = {**PARAM_UNITS, "F1_sd": "Mg"}.get(name, "")  # F1_sd: the event posterior's
     return f"{name} ({unit})" if unit else name
 
 

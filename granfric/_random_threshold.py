@@ -314,8 +314,9 @@ def random_threshold_slips(
 
 
 # ---------------------------------------------------------------------- sampled force
-def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions):
-    """Dimensionless spring force s at sorted τ in [0, τ_end] along a slip from rest."""
+def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions, velocity=False):
+    """Dimensionless spring force s (and, with ``velocity``, the slip velocity) at sorted τ
+    in [0, τ_end] along a slip from rest."""
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_slip_field),
         opts.solver,
@@ -330,11 +331,25 @@ def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions):
         adjoint=opts.adjoint,
         throw=False,
     )
-    return sol.ys[:, 0], sol.result == diffrax.RESULTS.successful
+    ok = sol.result == diffrax.RESULTS.successful
+    if velocity:
+        return sol.ys[:, 0], sol.ys[:, 1], ok
+    return sol.ys[:, 0], ok
 
 
-def _threshold_slip_force(params, apparatus, F_onset, tau, opts):
-    """Force in M g at times τ (s, sorted) since the onset of a slip from rest at F_onset."""
+def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False):
+    """Force in M g at times τ (s, sorted) since the onset of a slip from rest at F_onset.
+
+    A slip that does not re-stick gives NaN and status "undetermined". With ``slide_on``
+    its force is instead the sliding solution over the whole of τ (the plate keeps
+    sliding: no re-stick, no stick ramp after it), still with status "undetermined", and a
+    fourth output says how far the slip is from re-sticking: the smallest slip velocity
+    at the times τ after the fastest one, in units of V (0 for a slip that has re-stuck
+    by the last τ: the plate is then at rest). Force and that velocity are continuous across
+    the boundary where the slip stops re-sticking (there ẋ touches zero, and both branches
+    leave that point with the same force), so a likelihood built on them has no cliff
+    there; the slip duration is NaN for a slip that does not re-stick.
+    """
     valid, d, apparatus = _sanitise(params, apparatus)
     F1_i = F_onset - d.F0
     valid = valid & jnp.isfinite(F1_i) & (F1_i > 0)
@@ -344,12 +359,35 @@ def _threshold_slip_force(params, apparatus, F_onset, tau, opts):
     restuck = r["outcome"] == _RESTUCK
     t_unit = time_scale(apparatus)
     tt = tau / t_unit
-    tau_end = jnp.where(restuck, r["t_end"], 1.0)
-    s_slip, ok = _slip_force(d, tau_end, jnp.clip(tt, 0.0, tau_end), opts)
+    if slide_on:
+        # Still sliding: integrate to just past the last requested time. That end carries
+        # no derivative and lies strictly beyond every save time: a save time equal to the
+        # end of the solve, with a tangent, gives NaN under forward-mode Jacobians.
+        last = jax.lax.stop_gradient(jnp.maximum(tt[-1], 1e-3))
+        tau_end = jnp.where(restuck, r["t_end"], last * (1.0 + 1e-9) + 1e-9)
+    else:
+        tau_end = jnp.where(restuck, r["t_end"], 1.0)
+    if slide_on:
+        s_slip, v_slip, ok = _slip_force(
+            d, tau_end, jnp.clip(tt, 0.0, tau_end), opts, velocity=True
+        )
+    else:
+        s_slip, ok = _slip_force(d, tau_end, jnp.clip(tt, 0.0, tau_end), opts)
     after = r["s_end"] + d.a * (tt - tau_end)
     s = jnp.where(tt < 0, d.F_max + d.a * tt, jnp.where(tt > tau_end, after, s_slip))
     good = valid & restuck & ok
     status = jnp.where(good, OK, jnp.where(valid, UNDETERMINED, INVALID_INPUT))
+    if slide_on:
+        defined = valid & ok
+        v = jnp.where((tt < 0) | (tt > tau_end), 0.0, v_slip) / d.a  # at rest when stuck
+        after_peak = jnp.arange(tt.size) >= jnp.argmax(v)
+        v_min = jnp.min(jnp.where(after_peak, v, jnp.inf))
+        return (
+            jnp.where(defined, s, jnp.nan),
+            jnp.where(restuck, tau_end * t_unit, jnp.nan),
+            status,
+            jnp.where(defined, v_min, jnp.nan),
+        )
     return jnp.where(good, s, jnp.nan), tau_end * t_unit, status
 
 

@@ -38,6 +38,14 @@ def run_cli(args, prog: str = "granfric fit") -> int:
             raise UsageError(f"{prog}: error: --init {item!r}: expected name=number") from None
     if args.max_events is not None and args.max_events < 1:
         raise UsageError(f"{prog}: error: --max-events {args.max_events}: expected >= 1")
+    if args.posterior:
+        from .._event_posterior import HYPER_NAMES
+        from ._fit_posterior import check_cli_args
+
+        try:
+            check_cli_args(args, names, (*HYPER_NAMES, "noise_scale"))
+        except ValueError as exc:
+            raise UsageError(f"{prog}: error: {exc}") from None
     out = Path(args.out) if args.out else None
     if out is not None:
         check_output_path(out, force=args.force, prog=prog, folder=True, empty=True)
@@ -54,22 +62,36 @@ def run_cli(args, prog: str = "granfric fit") -> int:
     except (DatasetError, ValueError) as exc:
         raise UsageError(f"{prog}: error: {str(exc).splitlines()[0]}") from None
     loss = args.loss or "huber"
+    args.loss = loss
     result = fit_events(
         recs,
         evs,
         names,
         init,
-        loss=loss,
+        loss="huber" if loss == "student-t" else loss,
         max_steps=args.max_steps,
         progress=not args.quiet,
         problem=problem,
     )
     if out is not None:
         write_event_report(out, problem, result, args.dataset, force=args.force)
+    posterior = None
+    if args.posterior:
+        from .._posterior import summary_table, write_posterior
+        from ._fit_posterior import run_events_cli
+
+        posterior = run_events_cli(args, recs, evs, problem, result, prog)
+        if out is not None:
+            write_posterior(out, posterior, force=True)
     if args.json:
-        print_json(result.as_json())
+        obj = result.as_json()
+        if posterior is not None:
+            obj["posterior"] = posterior.summary
+        print_json(obj)
     else:
         print(table(result))
+        if posterior is not None:
+            print(summary_table(posterior))
         if out is not None:
             print(f"  report written to {out}")
     return 0

@@ -9,17 +9,17 @@ from .._posterior import PosteriorWarning, Prior, parse_prior, sample_posterior
 from ._common import UsageError
 
 
-def _cli_priors(items, free) -> dict[str, Prior]:
+def _cli_priors(items, free, extra=("noise_scale",)) -> dict[str, Prior]:
     priors = {}
     for item in items or []:
         name, sep, text = item.partition("=")
         name = name.strip()
         if not sep:
             raise ValueError(f"--prior {item!r}: expected name=dist(a, b)")
-        if name not in (*free, "noise_scale"):
+        if name not in (*free, *extra):
             raise ValueError(
                 f"--prior {item!r}: {name!r} is not sampled; expected one of "
-                f"{', '.join((*free, 'noise_scale'))}"
+                f"{', '.join((*free, *extra))}"
             )
         try:
             priors[name] = parse_prior(text)
@@ -28,14 +28,14 @@ def _cli_priors(items, free) -> dict[str, Prior]:
     return priors
 
 
-def check_cli_args(args, free) -> None:
+def check_cli_args(args, free, extra=("noise_scale",)) -> None:
     """Check the ``--posterior`` flags before any work (ValueError with a one-line reason)."""
     for flag, value, low in (("chains", args.chains, 1), ("samples", args.samples, 4)):
         if value < low:
             raise ValueError(f"--{flag} must be >= {low}, got {value}")
     if args.warmup < 0:
         raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
-    _cli_priors(args.prior, free)
+    _cli_priors(args.prior, free, extra)
 
 
 def run_cli(args, dataset, problem, fit_result, prog):
@@ -62,9 +62,38 @@ def run_cli(args, dataset, problem, fit_result, prog):
             problem=problem,
             progress=not args.quiet,
         )
+    _report(caught, prog)
+    return result
+
+
+def _report(caught, prog):
     for w in caught:
         if issubclass(w.category, PosteriorWarning):
             sys.stderr.write(f"{prog}: warning: {w.message}\n")
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+
+
+def run_events_cli(args, recordings, events, problem, fit_result, prog):
+    """The ``granfric fit --events --posterior`` part: the posterior of the random-threshold
+    model given the recorded slips (``fitting.sample_event_posterior``)."""
+    from .._event_posterior import HYPER_NAMES, sample_event_posterior
+
+    priors = _cli_priors(args.prior, problem.free, (*HYPER_NAMES, "noise_scale"))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PosteriorWarning)
+        result = sample_event_posterior(
+            recordings,
+            events,
+            loss=args.loss,
+            priors=priors,
+            chains=args.chains,
+            samples=args.samples,
+            warmup=args.warmup,
+            seed=args.seed,
+            fit_result=fit_result,
+            problem=problem,
+            progress=not args.quiet,
+        )
+    _report(caught, prog)
     return result

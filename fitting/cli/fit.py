@@ -126,9 +126,7 @@ def run(args) -> int:
     from pathlib import Path
 
     if args.events:
-        if args.posterior:
-            raise UsageError(f"{_PROG}: error: --posterior is not available with --events")
-        if args.loss == "student-t":
+        if args.loss == "student-t" and not args.posterior:
             raise UsageError(f"{_PROG}: error: --loss student-t needs --posterior")
         from ._fit_events import run_cli
 

@@ -1,0 +1,412 @@
+"""Posterior of the random-threshold model given the slips of recordings (NUTS, blackjax).
+
+The event-conditioned fit (``fitting._event_fit``) holds each recorded slip against the
+model slip from rest at that event's own threshold F0 + F1_i. Here the same residuals are
+the likelihood, and the thresholds are given the distribution of the random-threshold
+model (``granfric.random_threshold_slips``):
+
+    F1_i ~ Normal(F1, F1_sd) truncated to F1_i > 0,
+
+so the posterior is that of the model's five parameters (α, b, F0, F1, F1_sd) given the
+recorded slips, each slip's threshold F1_i and onset shift δt_i sampled with them (2 per
+event). Likelihood, with r the weighted residuals (model − data)/σ_rec of every sample in
+every window and s a noise scale (always sampled: σ_rec is estimated from the recording):
+
+    l2: −½ Σ (r/s)² − N log s;  huber: −Σ ρ_c(r/s) − N log s;  student-t: as in
+    ``fitting._posterior``.
+
+The model slip is the event fit's with one change at the boundary where a slip stops
+re-sticking (below some threshold, depending on α, b, F0, the slip never stops): the fit
+gives such a slip the constant residual ``PENALTY``, a cliff no Hamiltonian trajectory can
+cross (every draw near it diverges). Here its force is the sliding plate's over the window
+(``_threshold_slip_force(..., slide_on=True)``), equal to the re-sticking slip's up to the
+re-stick and departing from it only after (tests/test_event_posterior.py measures how
+much), and the recorded fact that the slip stopped enters as one more Gaussian residual
+per event: the model slip's smallest velocity after its fastest, over
+``RESTICK_VELOCITY_SD`` × V (0 for a slip that has stopped within the window).
+
+Priors (overridable by name): α and b log-normal around the paper's dimensionless values
+on the first recording's rig (α √(M/k) = 1.32, b/√(M k) = 0.32), F0 and F1 around the
+paper's values, each a factor ``PRIOR_FACTOR`` wide; F1_sd log-normal around
+``F1_SD_PRIOR``; the onset shift δt_i = D_i tanh(u_i) uniform on (−D_i, D_i) (the window
+margin: a density ∝ sech²(u_i) on u_i); s as ``fitting._posterior.NOISE_PRIOR``.
+
+**Sampled, not profiled.** The per-event nuisances are sampled like the shared parameters:
+their posterior is what the thresholds' distribution is inferred from, and each costs two
+more forward-mode tangents of that event's own slip only (the Jacobian is block-arrow: an
+event's residuals depend on the shared parameters and its own two), so one gradient of
+the whole log density is one evaluation of the event fit's residuals and Jacobian blocks.
+
+The chains start from the least-squares optimum of ``fitting.fit_events`` and run in the
+coordinates whitened by its Laplace covariance (Gauss–Newton Hessian of the likelihood
+plus the priors' Hessian), through the same adaptation and chunked NUTS program as
+``fitting.sample_posterior``. See docs/event-fit.md, "Posterior".
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.stats import norm
+
+from granfric._checks import status_reported_checks
+
+from ._event_fit import (
+    DEFAULT_EVENT_FREE,
+    EVENT_PARAM_UNITS,
+    START_ALPHA_TILDE,
+    START_B_TILDE,
+    EventProblem,
+    _evaluate,
+    fit_events,
+)
+from ._posterior import (
+    LOSSES,
+    NOISE_PRIOR,
+    PAPER_VALUES,
+    PRIOR_FACTOR,
+    WARMUP_MIN,
+    PosteriorResult,
+    PosteriorWarning,
+    Prior,
+    _arviz,
+    _log_likelihood,
+    _run_chains,
+    _Say,
+    _summarise,
+    parse_prior,
+)
+
+#: Default prior of the thresholds' spread F1_sd (M g): median and factor per sd.
+F1_SD_PRIOR = (0.05, 5.0)
+#: Hyperparameters of the threshold distribution, after the shared parameters.
+HYPER_NAMES = ("F1", "F1_sd")
+
+
+def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
+    """The documented default priors of an event posterior (module docstring)."""
+    r0 = problem.recordings[int(problem.event_recording[0])]
+    t0 = math.sqrt(r0.M / r0.k)
+    medians = dict(
+        alpha=START_ALPHA_TILDE / t0,
+        b=START_B_TILDE * math.sqrt(r0.M * r0.k),
+        F0=PAPER_VALUES["F0"],
+        n=PAPER_VALUES["n"],
+        F1=PAPER_VALUES["F1"],
+    )
+    out = {name: Prior("lognormal", medians[name], PRIOR_FACTOR) for name in problem.free}
+    out["F1"] = Prior("lognormal", medians["F1"], PRIOR_FACTOR)
+    out["F1_sd"] = Prior("lognormal", *F1_SD_PRIOR)
+    out["noise_scale"] = parse_prior(NOISE_PRIOR)
+    return out
+
+
+def _resolve(problem, priors):
+    out = default_event_priors(problem)
+    for name, value in (priors or {}).items():
+        if name not in out:
+            raise ValueError(
+                f"prior given for {name!r}, which is not sampled here; sampled: {', '.join(out)}"
+            )
+        out[name] = value if isinstance(value, Prior) else parse_prior(str(value))
+    return out
+
+
+def _log_cosh(u):
+    return jnp.logaddexp(u, -u) - math.log(2.0)
+
+
+class _EventTarget:
+    """The log density in whitened coordinates z (x = center + L z) and its pieces.
+
+    x = [log p (free shared), (log F1_i, u_i) per event, log F1, log F1_sd, log s].
+    """
+
+    def __init__(self, problem: EventProblem, theta_star, loss, prior):
+        self.problem, self.loss = problem, loss
+        nf, E = problem.n_free, problem.n_events
+        self.nt = nf + 2 * E  # the event problem's θ
+        self.D = self.nt + 3
+        a = problem._args
+        args = (
+            jnp.asarray(problem.tau),
+            jnp.asarray(problem.y),
+            a["tau_mask"],
+            a["weight"],
+            a["app"],
+            a["shift_max"],
+            a["start"],
+        )
+        free = problem.free
+        real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
+        self.n_real = int(problem.mask.sum())
+
+        def blocks(theta):
+            tau, y, mask, weight, app, shift_max, start = args
+            r, Jg, Je, ok, _, _ = _evaluate(
+                theta,
+                jnp.inf,
+                tau,
+                y,
+                mask,
+                weight,
+                app,
+                shift_max,
+                start,
+                free=free,
+                slide_on=True,
+            )
+            return r, Jg, Je, ok
+
+        def loglik_and_grad(x):
+            """Log likelihood and its gradient in x, assembled from the block-arrow
+            Jacobian (nf + 2 forward-mode tangents per event, not D)."""
+            r, Jg, Je, _ = blocks(x[: self.nt])
+            log_s = x[-1]
+
+            def ll(r, ls):
+                # the data's residuals, then each event's re-stick residual (Gaussian, not
+                # scaled by s: a tolerance on the model, not noise of the data)
+                return _log_likelihood(r[:, :-1].ravel()[real], ls, loss) - 0.5 * jnp.sum(
+                    r[:, -1] ** 2
+                )
+
+            value, (dr, dls) = jax.value_and_grad(ll, argnums=(0, 1))(r, log_s)
+            g_shared = jnp.einsum("ekp,ek->p", Jg, dr)
+            g_event = jnp.einsum("ekp,ek->ep", Je, dr).ravel()
+            grad = jnp.concatenate([g_shared, g_event, jnp.zeros(2), dls[None]])
+            return value, grad
+
+        @jax.custom_vjp
+        def loglik(x):
+            return loglik_and_grad(x)[0]
+
+        def fwd(x):
+            v, g = loglik_and_grad(x)
+            return v, g
+
+        def bwd(g, ct):
+            return (ct * g,)
+
+        loglik.defvjp(fwd, bwd)
+
+        shared_priors = [prior[name] for name in free]
+        p_F1, p_sd, p_s = prior["F1"], prior["F1_sd"], prior["noise_scale"]
+
+        def log_prior(x):
+            lp = sum(pr.logpdf(x[j]) for j, pr in enumerate(shared_priors))
+            ev = x[nf : self.nt].reshape(-1, 2)
+            log_F1_i, u = ev[:, 0], ev[:, 1]
+            log_F1, log_sd = x[self.nt], x[self.nt + 1]
+            F1, sd = jnp.exp(log_F1), jnp.exp(log_sd)
+            # F1_i ~ Normal(F1, sd) truncated to F1_i > 0, in log F1_i (Jacobian + log F1_i)
+            zs = (jnp.exp(log_F1_i) - F1) / sd
+            lp = lp + jnp.sum(-0.5 * zs * zs - log_sd + log_F1_i)
+            lp = lp - E * norm.logcdf(F1 / sd)
+            # δt_i uniform on (−D_i, D_i): density ∝ sech²(u_i) on u_i
+            lp = lp - 2.0 * jnp.sum(_log_cosh(u))
+            return lp + p_F1.logpdf(log_F1) + p_sd.logpdf(log_sd) + p_s.logpdf(x[-1])
+
+        self.log_prior = log_prior
+        self.loglik = loglik
+        self.blocks = blocks
+
+        # ---- centre and Laplace whitening
+        theta_star = np.asarray(theta_star, float)
+        r0, Jg0, Je0, _ = (np.asarray(t) for t in jax.jit(blocks)(jnp.asarray(theta_star)))
+        r0, Jg0, Je0 = r0[:, :-1], Jg0[:, :-1], Je0[:, :-1]  # the data's rows
+        rr = r0[problem.mask]
+        if loss == "l2":
+            s0 = math.sqrt(float(rr @ rr) / max(rr.size - self.nt, 1))
+        else:
+            s0 = 1.4826 * float(np.median(np.abs(rr)))
+        F1_i = np.exp(theta_star[nf:].reshape(-1, 2)[:, 0])
+        sd0 = float(np.std(F1_i, ddof=1)) if E > 1 else 0.1 * float(F1_i[0])
+        center = np.concatenate(
+            [
+                theta_star,
+                [math.log(float(np.mean(F1_i))), math.log(max(sd0, 1e-3 * float(np.mean(F1_i))))],
+                [math.log(max(s0, 1e-12))],
+            ]
+        )
+        H = np.zeros((self.D, self.D))
+        Jfull = np.zeros((E, problem.K, self.nt))
+        Jfull[:, :, :nf] = Jg0
+        for e in range(E):
+            Jfull[e, :, nf + 2 * e : nf + 2 * e + 2] = Je0[e]
+        Jm = Jfull[problem.mask]
+        H[: self.nt, : self.nt] = Jm.T @ Jm / s0**2
+        H[-1, -1] = 2.0 * self.n_real
+        H -= np.asarray(jax.hessian(log_prior)(jnp.asarray(center)))
+        H = 0.5 * (H + H.T)
+        evals, evecs = np.linalg.eigh(H)
+        floor = 1e-8 * evals.max()
+        self.L = evecs / np.sqrt(np.maximum(evals, floor))
+        self.center = center
+        center_j, L_j = jnp.asarray(center), jnp.asarray(self.L)
+
+        def logdensity(z):
+            x = center_j + L_j @ z
+            value = loglik(x) + log_prior(x)
+            return jnp.where(jnp.isnan(value), -jnp.inf, value)
+
+        self.logdensity = logdensity
+
+
+def sample_event_posterior(
+    recordings: Sequence,
+    events: Sequence,
+    free: Sequence[str] = DEFAULT_EVENT_FREE,
+    init: Mapping[str, float] | None = None,
+    *,
+    loss: str = "huber",
+    priors: Mapping[str, str | Prior] | None = None,
+    chains: int = 4,
+    samples: int = 500,
+    warmup: int = 500,
+    seed: int = 0,
+    max_doublings: int = 8,
+    fit_result=None,
+    problem: EventProblem | None = None,
+    g: float = 9.81,
+    progress: bool = False,
+    devices=None,
+) -> PosteriorResult:
+    """Sample the posterior of α, b, F0, F1, F1_sd given the slips of recordings (NUTS).
+
+    Model, likelihood and priors: module docstring of ``fitting._event_posterior`` and
+    docs/event-fit.md. The least-squares event fit (:func:`fitting.fit_events`, same loss;
+    Huber for ``student-t``) is run first unless ``fit_result`` is given.
+
+    Args:
+        recordings, events, free, init, g: as :func:`fitting.fit_events`.
+        loss: "huber" (default), "l2" or "student-t" likelihood of the weighted residuals.
+        priors: name -> prior (``"lognormal(100, 3)"`` text or :class:`fitting.Prior`) for
+            any of the free shared parameters, ``F1``, ``F1_sd``, ``noise_scale``.
+        chains, samples, warmup, seed, max_doublings, progress, devices: as
+            :func:`fitting.sample_posterior`.
+        fit_result: a finished :func:`fitting.fit_events` result of the same problem.
+        problem: a prebuilt :class:`fitting.EventProblem`.
+
+    Returns:
+        A :class:`fitting.PosteriorResult`; ``idata.posterior`` holds the free shared
+        parameters, F1, F1_sd, noise_scale and per event (dimension ``event``) ``F1_i``
+        (M g) and ``t_onset`` (s). Failed diagnostics are warned as
+        :class:`fitting.PosteriorWarning` and listed in ``warnings``.
+    """
+    t_begin = time.monotonic()
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
+    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
+        if not (isinstance(value, int | np.integer) and value >= low):
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if problem is None:
+        problem = EventProblem(recordings, events, free, init, g=g)
+    prior = _resolve(problem, priors)
+    if fit_result is None:
+        fit_loss = "l2" if loss == "l2" else "huber"
+        fit_result = fit_events(
+            recordings, events, loss=fit_loss, problem=problem, progress=progress
+        )
+    say = _Say(progress)
+    with status_reported_checks():
+        target = _EventTarget(problem, fit_result.theta, loss, prior)
+        run = _run_chains(
+            target.logdensity,
+            target.D,
+            chains,
+            warmup,
+            samples,
+            seed,
+            max_doublings,
+            progress,
+            say,
+            devices,
+        )
+        # one gradient, compiled, timed at the centre
+        vg = jax.jit(jax.value_and_grad(target.logdensity))
+        z0 = jnp.zeros(target.D)
+        jax.block_until_ready(vg(z0))
+        best = math.inf
+        for _ in range(5):
+            t = time.perf_counter()
+            jax.block_until_ready(vg(z0))
+            best = min(best, time.perf_counter() - t)
+    z, lp, diverging, n_steps, accept = run.draws
+    x = target.center + z @ target.L.T
+    nf, nt = problem.n_free, target.nt
+    posterior = {name: np.exp(x[..., j]) for j, name in enumerate(problem.free)}
+    posterior["F1"] = np.exp(x[..., nt])
+    posterior["F1_sd"] = np.exp(x[..., nt + 1])
+    posterior["noise_scale"] = np.exp(x[..., -1])
+    ev = x[..., nf:nt].reshape(chains, samples, -1, 2)
+    posterior["F1_i"] = np.exp(ev[..., 0])
+    posterior["t_onset"] = problem.t_onset0 + problem.shift_max * np.tanh(ev[..., 1])
+    event_names = [
+        f"{problem.recordings[int(i)].name}#{int(j)}"
+        for i, j in zip(problem.event_recording, problem.event_index, strict=True)
+    ]
+    az = _arviz()
+    idata = az.from_dict(
+        posterior=posterior,
+        sample_stats=dict(diverging=diverging, n_steps=n_steps, acceptance_rate=accept, lp=lp),
+        coords={"event": event_names},
+        dims={"F1_i": ["event"], "t_onset": ["event"]},
+        attrs=dict(
+            priors=str({name: str(p) for name, p in prior.items()}),
+            loss=loss,
+            model="random-threshold slips (event-conditioned)",
+        ),
+    )
+    reported = [*problem.free, *HYPER_NAMES, "noise_scale"]
+    summary, messages = _summarise(az, idata, reported, prior, chains, samples)
+    if not fit_result.converged:
+        messages.insert(
+            0,
+            f"the least-squares event fit the chains start from did not converge "
+            f"({fit_result.message})",
+        )
+    if 0 < warmup < WARMUP_MIN:
+        messages.insert(
+            0,
+            f"warmup of {warmup} steps is shorter than the {WARMUP_MIN} of the adaptation's "
+            "windows (75 fast + 25 slow + 50 fast): the step size may be far from tuned",
+        )
+    units = dict(EVENT_PARAM_UNITS, F1="Mg", F1_sd="Mg", noise_scale="")
+    summary.update(
+        units={name: units[name] for name in reported},
+        priors={name: str(prior[name]) for name in reported},
+        n_events=problem.n_events,
+        n_points=problem.n_points,
+        settings=dict(
+            chains=chains,
+            samples=samples,
+            warmup=warmup,
+            seed=seed,
+            loss=loss,
+            max_doublings=max_doublings,
+        ),
+        timings=dict(
+            gradient_s=best,
+            step_size=[float(t) for t in run.step_size],
+            devices=run.n_devices,
+            compile_s=run.compile_s,
+            leapfrog_per_draw=float(np.mean(n_steps)),
+            leapfrog_per_warmup_step=run.warmup_leapfrog,
+            warmup_divergences=run.warmup_divergences,
+            warmup_s=run.warmup_s,
+            sampling_s=run.sampling_s,
+            total_s=time.monotonic() - t_begin,
+        ),
+    )
+    for message in messages:
+        warnings.warn(message, PosteriorWarning, stacklevel=2)
+    return PosteriorResult(
+        idata=idata, summary=summary, warnings=messages, fit=fit_result, priors=prior
+    )

@@ -1,0 +1,202 @@
+"""Posterior of the random-threshold model given recorded slips (fitting.sample_event_posterior).
+
+Truths it did not produce: a scipy integration of the sliding plate (below, no granfric
+code) for the sliding continuation the likelihood uses, and recordings from the
+independent scipy generator tests/recordings.py for the posterior itself.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from recordings import synthetic_recording
+from scipy.integrate import solve_ivp
+
+import fitting
+import granfric as gf
+from granfric._exact import SolverOptions
+from granfric._random_threshold import _threshold_slip_force
+
+G = 9.81
+# A rig and law whose slip from a small threshold does not re-stick (found on the Colas
+# k168_V1100 fit: α = 34 1/s, b = 1.18 kg/s, F0 = 0.264).
+RIG = dict(k=168.0, M=0.0307, V=1.1e-3)
+LAW = dict(alpha=34.0, b=1.18, F0=0.264)
+
+
+def _slide(F1_i, tau):
+    """Scipy: force (M g) and velocity (units of V) of the plate sliding from rest at
+    F0 + F1_i, never re-sticking, at times tau (s) since the onset."""
+    k, M, V = RIG["k"], RIG["M"], RIG["V"]
+    alpha, b = LAW["alpha"], LAW["b"]
+
+    def rhs(t, y):  # y = (F/(M g), plate velocity in m/s)
+        F, v = y
+        theta = -math.expm1(-((alpha * t) ** 2))
+        friction = LAW["F0"] + F1_i * (1.0 - theta)
+        return [k * (V - v) / (M * G), G * (F - friction) - b * v / M]
+
+    sol = solve_ivp(
+        rhs,
+        (0.0, tau[-1]),
+        [LAW["F0"] + F1_i, 0.0],
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        t_eval=tau,
+        dense_output=True,
+    )
+    return sol.y[0], sol.y[1] / V
+
+
+def _granfric_slide(F1_i, tau):
+    p = gf.FrictionParams(alpha=LAW["alpha"], b=LAW["b"], F0=LAW["F0"], F1=1.0)
+    a = gf.Apparatus(k=RIG["k"], M=RIG["M"], V=RIG["V"], g=G)
+    F, T, status, v_min = _threshold_slip_force(
+        p, a, LAW["F0"] + F1_i, jnp.asarray(tau), SolverOptions(), slide_on=True
+    )
+    return np.asarray(F), float(T), int(status), float(v_min)
+
+
+def test_sliding_continuation_follows_scipy():
+    tau = np.linspace(0.0, 0.06, 121)
+    F, T, status, v_min = _granfric_slide(0.039, tau)
+    assert status != 0 and math.isnan(T)  # it does not re-stick: undetermined, no duration
+    F_ref, v_ref = _slide(0.039, tau)
+    assert np.max(np.abs(F - F_ref)) < 1e-8
+    after = np.arange(tau.size) >= np.argmax(v_ref)
+    assert v_min > 0.0
+    assert abs(v_min - v_ref[after].min()) < 1e-6
+
+
+def test_across_the_restick_boundary_the_force_departs_only_after_the_touch():
+    """Either side of the threshold F1_c below which the slip stops re-sticking: the same
+    force up to the re-stick, where ẋ touches zero; after it the stuck plate ramps while
+    the sliding one creeps on, a difference that grows from zero (measured: 4e-14 M g at
+    the re-stick, 3.7e-4 at 10 % of the slip duration later, 4.6e-3 at 25 %, the fit
+    window's margin). The re-stick residual's velocity is 0 on the stuck side and tends
+    to 0 on the sliding side (2e-4 V at 1e-5 M g below F1_c, 2e-2 V at 1e-3)."""
+    tau = np.linspace(0.0, 0.5, 1001)  # long enough to hold the boundary slip's re-stick
+    lo, hi = 0.039, 0.08  # no re-stick / re-stick
+    assert _granfric_slide(lo, tau)[2] != 0 and _granfric_slide(hi, tau)[2] == 0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _granfric_slide(mid, tau)[2] == 0 else (mid, hi)
+    T = _granfric_slide(hi, tau)[1]
+    assert hi - lo < 1e-12 and T < tau[-1]
+    for margin, low, high in ((0.0, 0.0, 1e-12), (0.1, 1.2e-4, 1.1e-3), (0.25, 1.5e-3, 1.4e-2)):
+        t = np.linspace(0.0, T * (1.0 + margin), 801)
+        F_slide, _, s_slide, _ = _granfric_slide(lo, t)
+        F_stick, _, s_stick, v_stick = _granfric_slide(hi, t)
+        assert s_slide != 0 and s_stick == 0
+        diff = np.max(np.abs(F_slide - F_stick))
+        assert low <= diff < high, (margin, diff)
+        if margin > 0:
+            assert v_stick == 0.0
+    t = np.linspace(0.0, 1.25 * T, 801)
+    v = [_granfric_slide(lo - eps, t)[3] for eps in (1e-3, 1e-5)]
+    assert 2e-3 < v[0] < 2e-1 and 2e-5 < v[1] < 2e-3
+
+
+# ---------------------------------------------------------------------- the posterior
+SYN_RIG = dict(k=168.0, M=0.0307, V=1e-4)
+TRUE = dict(alpha=98.0, b=0.73, F0=0.30, F1=0.12, F1_sd=0.02)
+
+
+@pytest.fixture(scope="module")
+def synthetic():
+    rec = synthetic_recording(**SYN_RIG, **TRUE, n_events=8, noise=1e-3, seed=3)
+    recs = [dict(t=rec["t"], F=rec["F"], **SYN_RIG)]
+    evs = [rec["events"]]
+    problem = fitting.EventProblem(recs, evs)
+    fit = fitting.fit_events(recs, evs, problem=problem)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        post = fitting.sample_event_posterior(
+            recs, evs, problem=problem, fit_result=fit, chains=2, warmup=150, samples=150
+        )
+    return rec, fit, post, [str(w.message) for w in caught]
+
+
+def test_intervals_hold_the_truth_and_match_gauss_newton(synthetic):
+    rec, fit, post, messages = synthetic
+    s = post.summary
+    assert fit.converged and s["divergences"] == 0, messages
+    for name in ("alpha", "b", "F0", "F1", "F1_sd"):
+        lo, hi = s["hdi_95"][name]
+        assert lo < TRUE[name] < hi, (name, lo, hi)
+        assert s["rhat"][name] < 1.05, (name, s["rhat"][name])
+    for name in ("alpha", "b", "F0"):
+        ratio = s["sd"][name] / fit.stderr[name]
+        assert 0.6 < ratio < 1.6, (name, ratio)
+    # Gaussian noise, weighted by its own estimate: the noise scale is about 1
+    assert 0.8 < s["mean"]["noise_scale"] < 1.25
+    F1_i = np.asarray(post.idata.posterior["F1_i"]).reshape(-1, 8).mean(0)
+    assert np.max(np.abs(F1_i - np.asarray(rec["F1"]))) < 2e-3
+
+
+def test_summary_has_the_documented_keys(synthetic):
+    _, _, post, _ = synthetic
+    s = post.summary
+    for key in ("mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk", "draws", "divergences"):
+        assert key in s
+    assert set(s["mean"]) == {"alpha", "b", "F0", "F1", "F1_sd", "noise_scale"}
+    assert s["draws"] == 300 and s["n_events"] == 8
+    json.dumps(s)  # plain JSON
+    assert post.idata.posterior["t_onset"].shape == (2, 150, 8)
+
+
+def test_unknown_prior_and_bad_settings_are_refused(synthetic):
+    rec, fit, _, _ = synthetic
+    recs = [dict(t=rec["t"], F=rec["F"], **SYN_RIG)]
+    with pytest.raises(ValueError, match="prior given for 'F2'"):
+        fitting.sample_event_posterior(recs, [rec["events"]], priors={"F2": "lognormal(1, 2)"})
+    with pytest.raises(ValueError, match="chains must be an integer >= 1, got 0"):
+        fitting.sample_event_posterior(recs, [rec["events"]], chains=0)
+
+
+def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
+    """`granfric fit DATASET --events --posterior --json --out` on a catalogued recording:
+    the JSON's posterior object, the draws read back by ArviZ, both figures, and a run this
+    short warned about on stderr; a prior on an unknown name refused in one line."""
+    import arviz
+
+    from fitting.cli import main
+
+    rec = synthetic_recording(**SYN_RIG, **TRUE, n_events=6, noise=1e-3, seed=5)
+    data = tmp_path / "data"
+    data.mkdir()
+    np.savetxt(
+        data / "rec.csv",
+        np.column_stack([rec["t"], rec["F"]]),
+        delimiter=",",
+        header="t_s,F_over_Mg",
+        comments="",
+    )
+    (data / "dataset.toml").write_text(
+        'title = "synthetic"\nreference = "tests/recordings.py"\n\n[[curves]]\n'
+        'file = "rec.csv"\nkind = "force_series"\nx_unit = "s"\ny_unit = "1"\n'
+        f"k = {SYN_RIG['k']}\nM = {SYN_RIG['M']}\nV = {SYN_RIG['V']}\n"
+    )
+    bad = ["fit", str(data), "--events", "--posterior", "--prior", "F2=lognormal(1, 2)"]
+    assert main(bad) == 2
+    assert "'F2' is not sampled" in capsys.readouterr().err
+    out = tmp_path / "out"
+    argv = ["fit", str(data), "--events", "--posterior", "--json", "--quiet", "--out", str(out)]
+    argv += ["--chains", "2", "--samples", "20", "--warmup", "20"]
+    argv += ["--prior", "F1_sd=lognormal(0.02, 3)"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    post = json.loads(captured.out)["posterior"]
+    assert post["draws"] == 40 and post["priors"]["F1_sd"] == "lognormal(0.02, 3)"
+    assert set(post["hdi_95"]) == {"alpha", "b", "F0", "F1", "F1_sd", "noise_scale"}
+    assert "warmup of 20 steps is shorter than the 150" in captured.err
+    idata = arviz.from_netcdf(out / "posterior.nc")
+    assert idata.posterior["F1_i"].shape[:2] == (2, 20)
+    for name in ("posterior_corner.png", "posterior_trace.png", "event_fit.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
