@@ -71,14 +71,15 @@ from ._posterior import (
     NOISE_PRIOR,
     PAPER_VALUES,
     PRIOR_FACTOR,
-    WARMUP_MIN,
     PosteriorResult,
     PosteriorWarning,
     Prior,
     _arviz,
+    _gradient_seconds,
     _log_likelihood,
     _run_chains,
     _Say,
+    _short_warmup,
     _summarise,
     parse_prior,
 )
@@ -329,15 +330,7 @@ def sample_event_posterior(
             say,
             devices,
         )
-        # one gradient, compiled, timed at the centre
-        vg = jax.jit(jax.value_and_grad(target.logdensity))
-        z0 = jnp.zeros(target.D)
-        jax.block_until_ready(vg(z0))
-        best = math.inf
-        for _ in range(5):
-            t = time.perf_counter()
-            jax.block_until_ready(vg(z0))
-            best = min(best, time.perf_counter() - t)
+        best = _gradient_seconds(jax.value_and_grad(target.logdensity), target.D)
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T
     nf, nt = problem.n_free, target.nt
@@ -372,12 +365,7 @@ def sample_event_posterior(
             f"the least-squares event fit the chains start from did not converge "
             f"({fit_result.message})",
         )
-    if 0 < warmup < WARMUP_MIN:
-        messages.insert(
-            0,
-            f"warmup of {warmup} steps is shorter than the {WARMUP_MIN} of the adaptation's "
-            "windows (75 fast + 25 slow + 50 fast): the step size may be far from tuned",
-        )
+    messages = _short_warmup(warmup) + messages
     units = dict(EVENT_PARAM_UNITS, F1="Mg", F1_sd="Mg", noise_scale="")
     summary.update(
         units={name: units[name] for name in reported},
@@ -392,18 +380,7 @@ def sample_event_posterior(
             loss=loss,
             max_doublings=max_doublings,
         ),
-        timings=dict(
-            gradient_s=best,
-            step_size=[float(t) for t in run.step_size],
-            devices=run.n_devices,
-            compile_s=run.compile_s,
-            leapfrog_per_draw=float(np.mean(n_steps)),
-            leapfrog_per_warmup_step=run.warmup_leapfrog,
-            warmup_divergences=run.warmup_divergences,
-            warmup_s=run.warmup_s,
-            sampling_s=run.sampling_s,
-            total_s=time.monotonic() - t_begin,
-        ),
+        timings=run.timings(best, t_begin),
     )
     for message in messages:
         warnings.warn(message, PosteriorWarning, stacklevel=2)

@@ -456,16 +456,8 @@ def sample_posterior(
         logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices
     )
     z, lp, diverging, n_steps, accept = run.draws
-    t_warm, t_samp = run.warmup_s, run.sampling_s
 
-    # ---- timing of one gradient (compiled, single position)
-    vg = jax.jit(value_and_grad)
-    jax.block_until_ready(vg(jnp.zeros(D)))
-    best = math.inf
-    for _ in range(5):
-        t = time.perf_counter()
-        jax.block_until_ready(vg(jnp.zeros(D)))
-        best = min(best, time.perf_counter() - t)
+    best = _gradient_seconds(value_and_grad, D)
 
     # ---- back to physical parameters, ArviZ
     x = center + z @ L.T
@@ -494,12 +486,7 @@ def sample_posterior(
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
     if "F0" in free:
         messages = unresolved_series(problem, theta_star) + messages
-    if 0 < warmup < WARMUP_MIN:
-        messages.insert(
-            0,
-            f"warmup of {warmup} steps is shorter than the {WARMUP_MIN} of the adaptation's "
-            "windows (75 fast + 25 slow + 50 fast): the step size may be far from tuned",
-        )
+    messages = _short_warmup(warmup) + messages
     summary.update(
         units={name: PARAM_UNITS.get(name, "") for name in reported},
         priors={name: str(prior[name]) for name in reported},
@@ -514,18 +501,7 @@ def sample_posterior(
             method=problem.method,
             max_doublings=max_doublings,
         ),
-        timings=dict(
-            gradient_s=best,
-            step_size=[float(t) for t in run.step_size],
-            devices=run.n_devices,
-            compile_s=run.compile_s,
-            leapfrog_per_draw=float(np.mean(n_steps)),
-            leapfrog_per_warmup_step=run.warmup_leapfrog,
-            warmup_divergences=run.warmup_divergences,
-            warmup_s=t_warm,
-            sampling_s=t_samp,
-            total_s=time.monotonic() - t_begin,
-        ),
+        timings=run.timings(best, t_begin),
     )
     for message in messages:
         warnings.warn(message, PosteriorWarning, stacklevel=2)
@@ -544,6 +520,44 @@ class _ChainRun:
     n_devices: int
     warmup_leapfrog: float  # mean leapfrog steps per warmup step
     warmup_divergences: int
+
+    def timings(self, gradient_s, t_begin) -> dict:
+        """The summary's ``timings`` object (``t_begin``: ``time.monotonic()`` at the start)."""
+        return dict(
+            gradient_s=gradient_s,
+            step_size=[float(t) for t in self.step_size],
+            devices=self.n_devices,
+            compile_s=self.compile_s,
+            leapfrog_per_draw=float(np.mean(self.draws[3])),
+            leapfrog_per_warmup_step=self.warmup_leapfrog,
+            warmup_divergences=self.warmup_divergences,
+            warmup_s=self.warmup_s,
+            sampling_s=self.sampling_s,
+            total_s=time.monotonic() - t_begin,
+        )
+
+
+def _gradient_seconds(value_and_grad, D) -> float:
+    """Best of 5 timings of one compiled value-and-gradient at the centre (z = 0)."""
+    vg = jax.jit(value_and_grad)
+    z0 = jnp.zeros(D)
+    jax.block_until_ready(vg(z0))
+    best = math.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        jax.block_until_ready(vg(z0))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def _short_warmup(warmup) -> list[str]:
+    """The warning for a warmup too short for the adaptation's windows (or none)."""
+    if 0 < warmup < WARMUP_MIN:
+        return [
+            f"warmup of {warmup} steps is shorter than the {WARMUP_MIN} of the adaptation's "
+            "windows (75 fast + 25 slow + 50 fast): the step size may be far from tuned"
+        ]
+    return []
 
 
 #: Steps per call of the compiled chunk program (warmup and sampling alike); a shorter
