@@ -81,6 +81,7 @@ from ._posterior import (
     _Say,
     _short_warmup,
     _summarise,
+    override_priors,
     parse_prior,
 )
 
@@ -105,17 +106,6 @@ def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
     out["F1"] = Prior("lognormal", medians["F1"], PRIOR_FACTOR)
     out["F1_sd"] = Prior("lognormal", *F1_SD_PRIOR)
     out["noise_scale"] = parse_prior(NOISE_PRIOR)
-    return out
-
-
-def _resolve(problem, priors):
-    out = default_event_priors(problem)
-    for name, value in (priors or {}).items():
-        if name not in out:
-            raise ValueError(
-                f"prior given for {name!r}, which is not sampled here; sampled: {', '.join(out)}"
-            )
-        out[name] = value if isinstance(value, Prior) else parse_prior(str(value))
     return out
 
 
@@ -309,7 +299,7 @@ def sample_event_posterior(
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if problem is None:
         problem = EventProblem(recordings, events, free, init, g=g)
-    prior = _resolve(problem, priors)
+    prior = override_priors(default_event_priors(problem), priors)
     if fit_result is None:
         fit_loss = "l2" if loss == "l2" else "huber"
         fit_result = fit_events(

@@ -189,7 +189,13 @@ def _resolve_priors(free, priors, sample_noise) -> dict[str, Prior]:
     out = default_priors(free)
     if sample_noise:
         out["noise_scale"] = parse_prior(NOISE_PRIOR)
-    known = tuple(out)
+    return override_priors(out, priors)
+
+
+def override_priors(defaults, priors) -> dict[str, Prior]:
+    """``defaults`` (name -> Prior) with the given ``priors`` (Prior or ``kind(a, b)`` text)
+    in place of theirs; a name that is not sampled is refused."""
+    out, known = dict(defaults), tuple(defaults)
     for name, value in (priors or {}).items():
         if name not in known:
             raise ValueError(

@@ -48,10 +48,16 @@ def run_cli(args, dataset, problem, fit_result, prog):
                 f"{prog}: error: --prior noise_scale: every curve states its sigma and the "
                 "loss is l2, so the noise scale is fixed at 1"
             )
+    return _sample(sample_posterior, args, prog, priors, fit_result, problem, dataset)
+
+
+def _sample(sampler, args, prog, priors, fit_result, problem, *data):
+    """Run ``sampler(*data, ...)`` with the command's settings; its failed diagnostics
+    (``PosteriorWarning``) go to stderr as ``prog: warning: ...`` lines."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", PosteriorWarning)
-        result = sample_posterior(
-            dataset,
+        result = sampler(
+            *data,
             loss=args.loss,
             priors=priors,
             chains=args.chains,
@@ -62,16 +68,12 @@ def run_cli(args, dataset, problem, fit_result, prog):
             problem=problem,
             progress=not args.quiet,
         )
-    _report(caught, prog)
-    return result
-
-
-def _report(caught, prog):
     for w in caught:
         if issubclass(w.category, PosteriorWarning):
             sys.stderr.write(f"{prog}: warning: {w.message}\n")
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return result
 
 
 def run_events_cli(args, recordings, events, problem, fit_result, prog):
@@ -80,20 +82,6 @@ def run_events_cli(args, recordings, events, problem, fit_result, prog):
     from .._event_posterior import HYPER_NAMES, sample_event_posterior
 
     priors = _cli_priors(args.prior, problem.free, (*HYPER_NAMES, "noise_scale"))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", PosteriorWarning)
-        result = sample_event_posterior(
-            recordings,
-            events,
-            loss=args.loss,
-            priors=priors,
-            chains=args.chains,
-            samples=args.samples,
-            warmup=args.warmup,
-            seed=args.seed,
-            fit_result=fit_result,
-            problem=problem,
-            progress=not args.quiet,
-        )
-    _report(caught, prog)
-    return result
+    return _sample(
+        sample_event_posterior, args, prog, priors, fit_result, problem, recordings, events
+    )
