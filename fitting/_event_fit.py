@@ -177,7 +177,15 @@ class EventProblem:
     """
 
     def __init__(
-        self, recordings, events, free=DEFAULT_EVENT_FREE, init=None, *, g=9.81, pad_to=None
+        self,
+        recordings,
+        events,
+        free=DEFAULT_EVENT_FREE,
+        init=None,
+        *,
+        g=9.81,
+        pad_to=None,
+        random_F0=False,
     ):
         recs = [as_recording(r, g=g) for r in recordings]
         events = list(events)
@@ -190,6 +198,14 @@ class EventProblem:
                 f"free parameters must be distinct names from {', '.join(EVENT_PARAM_NAMES)}; "
                 f"got {','.join(free) or 'none'}"
             )
+        self.random_F0 = bool(random_F0)
+        if self.random_F0:
+            # each event has its own level F0_i (a nuisance like F1_i): no shared F0
+            free = tuple(n for n in free if n != "F0")
+            if not free:
+                raise ValueError("with random_F0 some shared parameter other than F0 must be free")
+        #: per-event parameters: log F1_i, u_i (and log F0_i with random_F0)
+        self.n_per_event = 3 if self.random_F0 else 2
         self.recordings, self.free = recs, free
         self.sigma = np.array([noise_scale(r.F) for r in recs])
 
@@ -269,9 +285,13 @@ class EventProblem:
                 "expected a finite value > 0: check the recording, or pass init F0"
             )
         self.start = start
-        F1_start = np.maximum(self.F_onset0 - start["F0"], 0.05 * np.abs(start["F0"]) + 1e-6)
+        # with random_F0, each level starts halfway between its own onset and re-stick forces
+        F0_start = 0.5 * (self.F_onset0 + F_restick_data) if self.random_F0 else start["F0"]
+        F0_start = np.where(np.asarray(F0_start) > 0, F0_start, start["F0"]) * np.ones(E)
+        F1_start = np.maximum(self.F_onset0 - F0_start, 0.05 * np.abs(F0_start) + 1e-6)
+        per_event = [np.log(F1_start), np.zeros(E)] + ([np.log(F0_start)] if self.random_F0 else [])
         self.theta0 = np.concatenate(
-            [np.log([start[n] for n in free]), np.stack([np.log(F1_start), np.zeros(E)], 1).ravel()]
+            [np.log([start[n] for n in free]), np.stack(per_event, 1).ravel()]
         )
         self.n_free = len(free)
         self._build()
@@ -290,8 +310,8 @@ class EventProblem:
     def evaluate(self, theta, scale=math.inf, tau=None):
         """(r, J_shared, J_event, ok, F_model, slip_duration) as numpy arrays: weighted
         (Huber-transformed) residuals (E, K), their Jacobian blocks (E, K, nf) and
-        (E, K, 2), per-event success, the model force (E, K) at ``tau`` (default: the
-        data's times since each catalogued onset) and model slip durations (s)."""
+        (E, K, n_per_event), per-event success, the model force (E, K) at ``tau`` (default:
+        the data's times since each catalogued onset) and model slip durations (s)."""
         tau = self.tau if tau is None else np.asarray(tau, float)
         a = self._args
         # The slip solver's runtime checks are traced off (as in granfric's own solvers): a
@@ -313,6 +333,7 @@ class EventProblem:
             a["shift_max"],
             a["start"],
             free=self.free,
+            random_F0=self.random_F0,
         )
 
     def residuals(self, theta, scale=math.inf):
@@ -336,17 +357,36 @@ class EventProblem:
         return values
 
     def event_values(self, theta) -> dict:
-        e = np.asarray(theta[self.n_free :]).reshape(-1, 2)
+        e = np.asarray(theta[self.n_free :]).reshape(-1, self.n_per_event)
         F1_i = np.exp(e[:, 0])
+        if self.random_F0:
+            F0_i = np.exp(e[:, 2])
+        else:
+            F0_i = np.full(F1_i.shape, self.shared_values(theta)["F0"])
         return dict(
             F1_i=F1_i,
-            F_onset=self.shared_values(theta)["F0"] + F1_i,
+            F0_i=F0_i,
+            F_onset=F0_i + F1_i,
             t_onset=self.t_onset0 + self.shift_max * np.tanh(e[:, 1]),
         )
 
 
-@functools.partial(jax.jit, static_argnames=("free", "slide_on"))
-def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free, slide_on=False):
+@functools.partial(jax.jit, static_argnames=("free", "slide_on", "random_F0"))
+def _evaluate(
+    theta,
+    scale,
+    tau,
+    y,
+    mask,
+    weight,
+    app,
+    shift_max,
+    start,
+    *,
+    free,
+    slide_on=False,
+    random_F0=False,
+):
     """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
     events, in one compiled function (module level: problems of one shape share it). A
     trial step pays for the Jacobian too, cheaper than a second compilation of the model
@@ -358,7 +398,8 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free
     ``ok`` says only that the force is defined (the posterior's likelihood); each event's
     residuals then end with one more, its re-stick residual: the model slip's smallest
     velocity after its fastest (0 when it re-sticks; ``_threshold_slip_force``) over
-    ``RESTICK_VELOCITY_SD``, so r and the Jacobian blocks have K + 1 columns."""
+    ``RESTICK_VELOCITY_SD``, so r and the Jacobian blocks have K + 1 columns. With
+    ``random_F0`` each event's parameters end with log F0_i, its own dynamic level."""
     nf = len(free)
     opts = SolverOptions(adjoint=diffrax.ForwardMode())
 
@@ -370,14 +411,15 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free
 
     def event_model(ge, k, M, V, grav, shift_e, tau_e):
         v = shared_params(ge[:nf])
-        p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=v["F0"], F1=1.0, n=v["n"])
+        F0 = jnp.exp(ge[nf + 2]) if random_F0 else v["F0"]
+        p = gf.FrictionParams(alpha=v["alpha"], b=v["b"], F0=F0, F1=1.0, n=v["n"])
         a = gf.Apparatus(k=k, M=M, V=V, g=grav)
-        F_on = v["F0"] + jnp.exp(ge[nf])
+        F_on = F0 + jnp.exp(ge[nf])
         tau_model = tau_e - shift_e * jnp.tanh(ge[nf + 1])
         return _threshold_slip_force(p, a, F_on, tau_model, opts, slide_on=slide_on)
 
     g = theta[:nf]
-    e = theta[nf:].reshape(-1, 2)
+    e = theta[nf:].reshape(-1, 3 if random_F0 else 2)
 
     def one(e_i, k, M, V, grav, shift_e, tau_e, y_e, mask_e, w_e):
         def f(ge):
@@ -405,8 +447,8 @@ def _evaluate(theta, scale, tau, y, mask, weight, app, shift_max, start, *, free
 def _normal_blocks(r, Jg, Je):
     """Blocks of JᵀJ and Jᵀr for the block-arrow Jacobian (shared | per-event)."""
     Hgg = np.einsum("ekp,ekq->pq", Jg, Jg)
-    Hge = np.einsum("ekp,ekq->epq", Jg, Je)  # (E, nf, 2)
-    Hee = np.einsum("ekp,ekq->epq", Je, Je)  # (E, 2, 2)
+    Hge = np.einsum("ekp,ekq->epq", Jg, Je)  # (E, nf, n_per_event)
+    Hee = np.einsum("ekp,ekq->epq", Je, Je)  # (E, n_per_event, n_per_event)
     gg = np.einsum("ekp,ek->p", Jg, r)
     ge = np.einsum("ekp,ek->ep", Je, r)
     return Hgg, Hge, Hee, gg, ge
@@ -415,7 +457,7 @@ def _normal_blocks(r, Jg, Je):
 def _schur_solve(Hgg, Hge, Hee, gg, ge, mu, dg, de):
     """Solve the damped normal equations (H + μ D²) δ = −g by the Schur complement."""
     A = Hgg + mu * np.diag(dg)
-    B = Hee + mu * de[:, :, None] * np.eye(2)[None]
+    B = Hee + mu * de[:, :, None] * np.eye(Hee.shape[-1])[None]
     Binv = np.linalg.inv(B)
     HB = np.einsum("epq,eqr->epr", Hge, Binv)  # Hge B⁻¹
     S = A - np.einsum("epq,erq->pr", HB, Hge)
@@ -526,6 +568,7 @@ class EventFitResult:
     identifiable: dict
     correlation: dict
     threshold: dict
+    level: dict | None
     n_events: int
     skipped: list
     events: list
@@ -548,9 +591,14 @@ class EventFitResult:
             stderr=dict(self.stderr),
             identifiable=dict(self.identifiable),
             correlation=self.correlation,
-            fixed={k: v for k, v in self.params.items() if k not in self.free},
+            fixed={
+                k: v
+                for k, v in self.params.items()
+                if k not in self.free and not (k == "F0" and self.level is not None)
+            },
             units=dict(EVENT_PARAM_UNITS),
             threshold=dict(self.threshold),
+            level=None if self.level is None else dict(self.level),
             n_events=self.n_events,
             n_skipped=len(self.skipped),
             loss=self.loss,
@@ -596,6 +644,7 @@ def fit_events(
     g: float = 9.81,
     progress: bool = False,
     problem: EventProblem | None = None,
+    random_F0: bool = False,
 ) -> EventFitResult:
     """Fit α, b, F0 (shared) to the slips of recordings, each slip from its own threshold.
 
@@ -612,6 +661,8 @@ def fit_events(
         g: gravity for recordings that do not state it, m/s².
         progress: progress lines on stderr.
         problem: a prebuilt :class:`EventProblem` (reuses its compiled functions).
+        random_F0: give each event its own dynamic level F0_i (fitted like F1_i) instead of
+            one shared F0; ``params["F0"]`` is then their mean and ``level`` their spread.
 
     Returns:
         :class:`EventFitResult`.
@@ -622,7 +673,7 @@ def fit_events(
     if max_steps < 1:
         raise ValueError(f"max_steps must be >= 1, got {max_steps}")
     if problem is None:
-        problem = EventProblem(recordings, events, free, init, g=g)
+        problem = EventProblem(recordings, events, free, init, g=g, random_F0=random_F0)
     bar = _Progress(progress)
     bar.update(f"{problem.n_events} events, {problem.n_points} samples: compiling", force=True)
     theta = problem.theta0.copy()
@@ -643,6 +694,7 @@ def fit_events(
     Hgg, Hge, Hee, gg, ge = _normal_blocks(np.nan_to_num(r), np.nan_to_num(Jg), np.nan_to_num(Je))
     grad_norm = float(np.max(np.abs(np.concatenate([gg, ge.ravel()]))))
     value = 0.5 * float(np.sum(np.nan_to_num(r, nan=np.inf) ** 2))
+    F_model, T_model = problem.model(theta)
     n_bad = int(np.sum(~ok))
     messages = []
     if not finite:
@@ -655,7 +707,7 @@ def fit_events(
 
     # Marginal covariance of the shared parameters: s² S⁻¹, S the Schur complement of JᵀJ.
     E, nf = problem.n_events, problem.n_free
-    dof = max(problem.n_points - nf - 2 * E, 1)
+    dof = max(problem.n_points - nf - problem.n_per_event * E, 1)
     s2 = float(np.sum(np.nan_to_num(r) ** 2)) / dof
     Hee_inv = np.linalg.pinv(Hee)
     S = Hgg - np.einsum("epq,eqr,esr->ps", Hge, Hee_inv, Hge)
@@ -684,8 +736,26 @@ def fit_events(
             F1_sd_stderr=_number(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
             F1_sd_raw=_number(sd_raw),
         )
+        level = None
+        if problem.random_F0:
+            # the same summary of the per-event levels F0_i
+            F0_i = ev["F0_i"]
+            var_F0 = float(np.mean(s2 * Hee_inv[:, 2, 2] * F0_i**2))
+            sd0_raw = float(np.std(F0_i, ddof=1)) if E > 1 else math.nan
+            sd0 = (
+                math.sqrt(max(sd0_raw**2 - var_F0, 0.0))
+                if E > 1 and math.isfinite(var_F0)
+                else math.nan
+            )
+            level = dict(
+                F0_mean=_number(np.mean(F0_i)),
+                F0_sd=_number(sd0),
+                F0_mean_stderr=_number(sd0_raw / math.sqrt(E)) if E > 1 else None,
+                F0_sd_stderr=_number(sd0 / math.sqrt(2 * (E - 1))) if E > 1 else None,
+                F0_sd_raw=_number(sd0_raw),
+            )
+            values["F0"] = float(np.mean(F0_i))
 
-    F_model, T_model = problem.model(theta)
     with np.errstate(all="ignore"):  # garbage in gives inf here; reported as None
         raw = np.where(problem.mask, F_model - problem.y, 0.0)
         per_event_rms = np.sqrt(np.sum(raw**2, 1) / problem.mask.sum(1))
@@ -711,6 +781,7 @@ def fit_events(
             recording=int(problem.event_recording[e]),
             event=int(problem.event_index[e]),
             F1_i=_number(F1_i[e]),
+            F0_i=_number(ev["F0_i"][e]),
             F_onset=_number(ev["F_onset"][e]),
             t_onset=_number(ev["t_onset"][e]),
             slip_duration=_number(T_model[e]) if ok[e] else None,
@@ -723,6 +794,7 @@ def fit_events(
         huber_scale=None if loss == "l2" else float(scale),
         init=dict(problem.start),
         free=list(problem.free),
+        random_F0=problem.random_F0,
         max_steps=max_steps,
         window_margin=WINDOW_MARGIN,
     )
@@ -734,6 +806,7 @@ def fit_events(
         identifiable=unc["identifiable"],
         correlation=unc["correlation"],
         threshold=threshold,
+        level=level,
         n_events=E,
         skipped=[dict(recording=i, event=j, reason=why) for i, j, why in problem.skipped],
         events=events_out,
@@ -875,9 +948,14 @@ def plot_event_fit(problem: EventProblem, result: EventFitResult, n_sample: int 
     ax.set_ylabel("probability density", fontsize=8)
     ax.set_title(f"{E} events, {r.size} samples", fontsize=8)
     ax.legend(fontsize=7)
-    p, th = result.params, result.threshold
+    p, th, lv = result.params, result.threshold, result.level
+    level = (
+        f"F0 = {p['F0']:.4g}"
+        if lv is None
+        else f"F0_i mean {lv['F0_mean'] or 0:.4g}, sd {lv['F0_sd'] or 0:.3g}"
+    )
     fig.suptitle(
-        f"event fit: α = {p['alpha']:.4g} 1/s, b = {p['b']:.4g} kg/s, F0 = {p['F0']:.4g}; "
+        f"event fit: α = {p['alpha']:.4g} 1/s, b = {p['b']:.4g} kg/s, {level}; "
         f"F1_i mean {th['F1_mean'] or 0:.3g}, sd {th['F1_sd'] or 0:.3g} (M g)",
         fontsize=9,
     )
@@ -925,6 +1003,12 @@ def table(result: EventFitResult) -> str:
         f"  threshold F1_i: mean {f(th['F1_mean'])} ± {f(th['F1_mean_stderr'])}, "
         f"sd {f(th['F1_sd'])} ± {f(th['F1_sd_stderr'])} (M g)"
     )
+    if result.level is not None:
+        lv = result.level
+        lines.append(
+            f"  level F0_i:     mean {f(lv['F0_mean'])} ± {f(lv['F0_mean_stderr'])}, "
+            f"sd {f(lv['F0_sd'])} ± {f(lv['F0_sd_stderr'])} (M g)"
+        )
     lines.append(
         f"  converged {result.converged} ({result.message}), {result.iterations} iterations"
     )

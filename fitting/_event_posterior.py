@@ -87,8 +87,17 @@ from ._posterior import (
 
 #: Default prior of the thresholds' spread F1_sd (M g): median and factor per sd.
 F1_SD_PRIOR = (0.05, 5.0)
+#: Default prior of the dynamic levels' spread F0_sd (M g), with ``random_F0``.
+F0_SD_PRIOR = (0.05, 5.0)
 #: Hyperparameters of the threshold distribution, after the shared parameters.
 HYPER_NAMES = ("F1", "F1_sd")
+#: ... and of the dynamic levels' distribution, with ``random_F0``.
+LEVEL_NAMES = ("F0", "F0_sd")
+
+
+def hyper_names(problem: EventProblem) -> tuple[str, ...]:
+    """The sampled hyperparameters of a problem (thresholds', and levels' if random)."""
+    return HYPER_NAMES + (LEVEL_NAMES if problem.random_F0 else ())
 
 
 def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
@@ -105,6 +114,9 @@ def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
     out = {name: Prior("lognormal", medians[name], PRIOR_FACTOR) for name in problem.free}
     out["F1"] = Prior("lognormal", medians["F1"], PRIOR_FACTOR)
     out["F1_sd"] = Prior("lognormal", *F1_SD_PRIOR)
+    if problem.random_F0:
+        out["F0"] = Prior("lognormal", medians["F0"], PRIOR_FACTOR)
+        out["F0_sd"] = Prior("lognormal", *F0_SD_PRIOR)
     out["noise_scale"] = parse_prior(NOISE_PRIOR)
     return out
 
@@ -116,14 +128,17 @@ def _log_cosh(u):
 class _EventTarget:
     """The log density in whitened coordinates z (x = center + L z) and its pieces.
 
-    x = [log p (free shared), (log F1_i, u_i) per event, log F1, log F1_sd, log s].
+    x = [log p (free shared), (log F1_i, u_i[, log F0_i]) per event, log F1, log F1_sd,
+    [log F0, log F0_sd,] log s] (the bracketed parts with ``random_F0``).
     """
 
     def __init__(self, problem: EventProblem, theta_star, loss, prior):
         self.problem, self.loss = problem, loss
-        nf, E = problem.n_free, problem.n_events
-        self.nt = nf + 2 * E  # the event problem's θ
-        self.D = self.nt + 3
+        nf, E, P = problem.n_free, problem.n_events, problem.n_per_event
+        rF0 = problem.random_F0
+        self.nt = nf + P * E  # the event problem's θ
+        self.n_hyper = 4 if rF0 else 2
+        self.D = self.nt + self.n_hyper + 1
         a = problem._args
         args = (
             jnp.asarray(problem.tau),
@@ -152,12 +167,13 @@ class _EventTarget:
                 start,
                 free=free,
                 slide_on=True,
+                random_F0=rF0,
             )
             return r, Jg, Je, ok
 
         def loglik_and_grad(x):
             """Log likelihood and its gradient in x, assembled from the block-arrow
-            Jacobian (nf + 2 forward-mode tangents per event, not D)."""
+            Jacobian (nf + n_per_event forward-mode tangents per event, not D)."""
             r, Jg, Je, _ = blocks(x[: self.nt])
             log_s = x[-1]
 
@@ -171,7 +187,7 @@ class _EventTarget:
             value, (dr, dls) = jax.value_and_grad(ll, argnums=(0, 1))(r, log_s)
             g_shared = jnp.einsum("ekp,ek->p", Jg, dr)
             g_event = jnp.einsum("ekp,ek->ep", Je, dr).ravel()
-            grad = jnp.concatenate([g_shared, g_event, jnp.zeros(2), dls[None]])
+            grad = jnp.concatenate([g_shared, g_event, jnp.zeros(self.n_hyper), dls[None]])
             return value, grad
 
         @jax.custom_vjp
@@ -188,21 +204,28 @@ class _EventTarget:
         loglik.defvjp(fwd, bwd)
 
         shared_priors = [prior[name] for name in free]
-        p_F1, p_sd, p_s = prior["F1"], prior["F1_sd"], prior["noise_scale"]
+        hyper_priors = [prior[name] for name in hyper_names(problem)]
+        p_s = prior["noise_scale"]
+        nt = self.nt
+
+        def truncated_normal(log_v, log_mean, log_sd):
+            """Σ log density of v_i ~ Normal(mean, sd) truncated to v_i > 0, in log v_i
+            (with the Jacobian, + log v_i)."""
+            mean, sd = jnp.exp(log_mean), jnp.exp(log_sd)
+            zs = (jnp.exp(log_v) - mean) / sd
+            return jnp.sum(-0.5 * zs * zs - log_sd + log_v) - E * norm.logcdf(mean / sd)
 
         def log_prior(x):
             lp = sum(pr.logpdf(x[j]) for j, pr in enumerate(shared_priors))
-            ev = x[nf : self.nt].reshape(-1, 2)
-            log_F1_i, u = ev[:, 0], ev[:, 1]
-            log_F1, log_sd = x[self.nt], x[self.nt + 1]
-            F1, sd = jnp.exp(log_F1), jnp.exp(log_sd)
-            # F1_i ~ Normal(F1, sd) truncated to F1_i > 0, in log F1_i (Jacobian + log F1_i)
-            zs = (jnp.exp(log_F1_i) - F1) / sd
-            lp = lp + jnp.sum(-0.5 * zs * zs - log_sd + log_F1_i)
-            lp = lp - E * norm.logcdf(F1 / sd)
+            ev = x[nf:nt].reshape(-1, P)
+            hyper = x[nt : nt + self.n_hyper]
+            lp = lp + truncated_normal(ev[:, 0], hyper[0], hyper[1])  # thresholds F1_i
+            if rF0:
+                lp = lp + truncated_normal(ev[:, 2], hyper[2], hyper[3])  # levels F0_i
             # δt_i uniform on (−D_i, D_i): density ∝ sech²(u_i) on u_i
-            lp = lp - 2.0 * jnp.sum(_log_cosh(u))
-            return lp + p_F1.logpdf(log_F1) + p_sd.logpdf(log_sd) + p_s.logpdf(x[-1])
+            lp = lp - 2.0 * jnp.sum(_log_cosh(ev[:, 1]))
+            lp = lp + sum(pr.logpdf(hyper[j]) for j, pr in enumerate(hyper_priors))
+            return lp + p_s.logpdf(x[-1])
 
         self.log_prior = log_prior
         self.loglik = loglik
@@ -217,20 +240,23 @@ class _EventTarget:
             s0 = math.sqrt(float(rr @ rr) / max(rr.size - self.nt, 1))
         else:
             s0 = 1.4826 * float(np.median(np.abs(rr)))
-        F1_i = np.exp(theta_star[nf:].reshape(-1, 2)[:, 0])
-        sd0 = float(np.std(F1_i, ddof=1)) if E > 1 else 0.1 * float(F1_i[0])
-        center = np.concatenate(
-            [
-                theta_star,
-                [math.log(float(np.mean(F1_i))), math.log(max(sd0, 1e-3 * float(np.mean(F1_i))))],
-                [math.log(max(s0, 1e-12))],
-            ]
-        )
+        ev_star = theta_star[nf:].reshape(-1, P)
+
+        def spread_start(values):
+            """log mean and log sd of per-event values, a start for their hyperparameters"""
+            sd = float(np.std(values, ddof=1)) if E > 1 else 0.1 * float(values[0])
+            mean = float(np.mean(values))
+            return [math.log(mean), math.log(max(sd, 1e-3 * mean))]
+
+        hyper0 = spread_start(np.exp(ev_star[:, 0]))
+        if rF0:
+            hyper0 += spread_start(np.exp(ev_star[:, 2]))
+        center = np.concatenate([theta_star, hyper0, [math.log(max(s0, 1e-12))]])
         H = np.zeros((self.D, self.D))
         Jfull = np.zeros((E, problem.K, self.nt))
         Jfull[:, :, :nf] = Jg0
         for e in range(E):
-            Jfull[e, :, nf + 2 * e : nf + 2 * e + 2] = Je0[e]
+            Jfull[e, :, nf + P * e : nf + P * e + P] = Je0[e]
         Jm = Jfull[problem.mask]
         H[: self.nt, : self.nt] = Jm.T @ Jm / s0**2
         H[-1, -1] = 2.0 * self.n_real
@@ -268,6 +294,7 @@ def sample_event_posterior(
     g: float = 9.81,
     progress: bool = False,
     devices=None,
+    random_F0: bool = False,
 ) -> PosteriorResult:
     """Sample the posterior of α, b, F0, F1, F1_sd given the slips of recordings (NUTS).
 
@@ -298,13 +325,17 @@ def sample_event_posterior(
         if not (isinstance(value, int | np.integer) and value >= low):
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
     if problem is None:
-        problem = EventProblem(recordings, events, free, init, g=g)
+        problem = EventProblem(recordings, events, free, init, g=g, random_F0=random_F0)
+    elif random_F0 and not problem.random_F0:
+        raise ValueError("random_F0=True needs a problem built with random_F0=True")
     prior = override_priors(default_event_priors(problem), priors)
     if fit_result is None:
         fit_loss = "l2" if loss == "l2" else "huber"
         fit_result = fit_events(
             recordings, events, loss=fit_loss, problem=problem, progress=progress
         )
+    elif fit_result.settings.get("random_F0", False) != problem.random_F0:
+        raise ValueError("fit_result and problem differ in random_F0")
     say = _Say(progress)
     with status_reported_checks():
         target = _EventTarget(problem, fit_result.theta, loss, prior)
@@ -323,14 +354,18 @@ def sample_event_posterior(
         best = _gradient_seconds(jax.value_and_grad(target.logdensity), target.D)
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T
-    nf, nt = problem.n_free, target.nt
+    nf, nt, P = problem.n_free, target.nt, problem.n_per_event
     posterior = {name: np.exp(x[..., j]) for j, name in enumerate(problem.free)}
-    posterior["F1"] = np.exp(x[..., nt])
-    posterior["F1_sd"] = np.exp(x[..., nt + 1])
+    for j, name in enumerate(hyper_names(problem)):
+        posterior[name] = np.exp(x[..., nt + j])
     posterior["noise_scale"] = np.exp(x[..., -1])
-    ev = x[..., nf:nt].reshape(chains, samples, -1, 2)
+    ev = x[..., nf:nt].reshape(chains, samples, -1, P)
     posterior["F1_i"] = np.exp(ev[..., 0])
     posterior["t_onset"] = problem.t_onset0 + problem.shift_max * np.tanh(ev[..., 1])
+    per_event = ["F1_i", "t_onset"]
+    if problem.random_F0:
+        posterior["F0_i"] = np.exp(ev[..., 2])
+        per_event.append("F0_i")
     event_names = [
         f"{problem.recordings[int(i)].name}#{int(j)}"
         for i, j in zip(problem.event_recording, problem.event_index, strict=True)
@@ -340,14 +375,14 @@ def sample_event_posterior(
         posterior=posterior,
         sample_stats=dict(diverging=diverging, n_steps=n_steps, acceptance_rate=accept, lp=lp),
         coords={"event": event_names},
-        dims={"F1_i": ["event"], "t_onset": ["event"]},
+        dims={name: ["event"] for name in per_event},
         attrs=dict(
             priors=str({name: str(p) for name, p in prior.items()}),
             loss=loss,
             model="random-threshold slips (event-conditioned)",
         ),
     )
-    reported = [*problem.free, *HYPER_NAMES, "noise_scale"]
+    reported = [*problem.free, *hyper_names(problem), "noise_scale"]
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
     if not fit_result.converged:
         messages.insert(
@@ -356,7 +391,7 @@ def sample_event_posterior(
             f"({fit_result.message})",
         )
     messages = _short_warmup(warmup) + messages
-    units = dict(EVENT_PARAM_UNITS, F1="Mg", F1_sd="Mg", noise_scale="")
+    units = dict(EVENT_PARAM_UNITS, F1="Mg", F1_sd="Mg", F0_sd="Mg", noise_scale="")
     summary.update(
         units={name: units[name] for name in reported},
         priors={name: str(prior[name]) for name in reported},
@@ -369,6 +404,7 @@ def sample_event_posterior(
             seed=seed,
             loss=loss,
             max_doublings=max_doublings,
+            random_F0=problem.random_F0,
         ),
         timings=run.timings(best, t_begin),
     )

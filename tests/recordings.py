@@ -11,7 +11,9 @@ Model (SI units; the Furukawa-Hayakawa slip with a random threshold per event):
 
 * Slip i starts when k dx reaches (F0 + F1_i) M g, with F1_i ~ Normal(F1, F1_sd)
   truncated to F1_i > 0, drawn once per event (F1_sd = 0: every F1_i = F1 and the motion is
-  the deterministic limit cycle of ``tests/reference.py``).
+  the deterministic limit cycle of ``tests/reference.py``). With ``F0_sd`` > 0 the dynamic
+  level varies too: F0_i ~ Normal(F0, F0_sd) truncated to F0_i > 0, and slip i uses F0_i
+  in place of F0 in its threshold and its friction.
 * During the slip F_d = M g [F0 + F1_i (1 - theta(tau))] + b x',
   theta = 1 - exp(-(alpha tau)^n), tau the time since the onset.
 * The slip ends at re-stick, where x' returns to zero from above; the stick holds while
@@ -127,6 +129,7 @@ def synthetic_recording(
     F0,
     F1,
     F1_sd=0.0,
+    F0_sd=0.0,
     n=2.0,
     g=G,
     n_events=20,
@@ -143,6 +146,10 @@ def synthetic_recording(
         k, M, V, g: spring constant (N/m), plate mass (kg), drive speed (m/s), gravity.
         alpha, b, F0, F1, n: friction law (1/s, kg/s, units of M g, units of M g, -).
         F1_sd: standard deviation of the per-event F1_i (units of M g), before truncation.
+        F0_sd: standard deviation of a per-event dynamic level F0_i ~ Normal(F0, F0_sd)
+            truncated to F0_i > 0 (units of M g; 0: every F0_i = F0): slip i starts at
+            F0_i + F1_i and slides against F0_i + F1_i (1 - theta) + b x'. Drawn after the
+            F1_i, so F0_sd = 0 leaves every other draw unchanged.
         n_events: number of complete slips in the recording.
         fs: sampling rate, Hz.
         noise: Gaussian noise sd, units of M g.
@@ -152,7 +159,8 @@ def synthetic_recording(
         seed: seed of numpy's default generator (thresholds, noise and spikes).
 
     Returns:
-        dict with ``t`` (s), ``F`` (noisy F/(M g)), ``F_clean``, ``F1`` (the F1_i drawn) and
+        dict with ``t`` (s), ``F`` (noisy F/(M g)), ``F_clean``, ``F1`` and ``F0`` (the F1_i
+        and F0_i drawn) and
         ``events``: one dict per slip with ``t_onset``, ``t_peak``, ``t_restick`` (s),
         ``F_onset``, ``F_peak``, ``F_restick`` (units of M g), ``v_peak`` (m/s), ``F1``.
     """
@@ -172,6 +180,13 @@ def synthetic_recording(
             if x > 0:
                 F1s[i] = x
                 break
+    F0s = np.full(n_events, float(F0))
+    for i in range(n_events if F0_sd > 0 else 0):
+        while True:
+            x = F0 + F0_sd * rng.standard_normal()
+            if x > 0:
+                F0s[i] = x
+                break
 
     t0 = math.sqrt(M / k)
     Mg = M * g
@@ -189,7 +204,7 @@ def synthetic_recording(
     events = []
     t_now, F_now = 0.0, F0
     for i in range(n_events):
-        thr = F0 + F1s[i]
+        thr = F0s[i] + F1s[i]
         if F_now >= thr:  # next threshold already passed at re-stick: slip at once
             S, F_on, w0 = 0.0, F_now, 0.0
         else:
@@ -209,7 +224,13 @@ def synthetic_recording(
             pieces.append(("stick", t_now, t_now + S, F_now, S))
         t_on = t_now + S
         dense, s_end, s_peak, w_peak = _slip(
-            u0_offset=F_on - F0 - F1s[i], w0=w0, F1_i=F1s[i], alpha_s=alpha_s, n=n, a=a, beta=beta
+            u0_offset=F_on - F0s[i] - F1s[i],
+            w0=w0,
+            F1_i=F1s[i],
+            alpha_s=alpha_s,
+            n=n,
+            a=a,
+            beta=beta,
         )
         t_r = t_on + s_end * t0
         u_end = float(dense(s_end)[0])
@@ -225,6 +246,7 @@ def synthetic_recording(
                 F_restick=F_on + u_end,
                 v_peak=w_peak * (Mg / k) / t0,
                 F1=float(F1s[i]),
+                F0=float(F0s[i]),
             )
         )
         t_now, F_now = t_r, F_on + u_end
@@ -256,4 +278,4 @@ def synthetic_recording(
         hit = rng.random(t.size) < spike_rate
         hit[1:] &= ~hit[:-1]  # isolated: drop a spike next to the previous one
         F[hit] += spike_size * rng.choice([-1.0, 1.0], size=int(hit.sum()))
-    return dict(t=t, F=F, F_clean=F_clean, F1=F1s, events=events)
+    return dict(t=t, F=F, F_clean=F_clean, F1=F1s, F0=F0s, events=events)

@@ -161,14 +161,15 @@ def test_unknown_prior_and_bad_settings_are_refused(synthetic):
 
 
 def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
-    """`granfric fit DATASET --events --posterior --json --out` on a catalogued recording:
-    the JSON's posterior object, the draws read back by ArviZ, both figures, and a run this
-    short warned about on stderr; a prior on an unknown name refused in one line."""
+    """`granfric fit DATASET --events --random-F0 --posterior --json --out` on a catalogued
+    recording whose slips have their own levels: the JSON's fit and posterior objects, the
+    draws read back by ArviZ, both figures, and a run this short warned about on stderr; a
+    prior on an unknown name, and --random-F0 without --events, refused in one line."""
     import arviz
 
     from fitting.cli import main
 
-    rec = synthetic_recording(**SYN_RIG, **TRUE, n_events=6, noise=1e-3, seed=5)
+    rec = synthetic_recording(**SYN_RIG, **TRUE, F0_sd=0.02, n_events=6, noise=1e-3, seed=5)
     data = tmp_path / "data"
     data.mkdir()
     np.savetxt(
@@ -186,17 +187,22 @@ def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
     bad = ["fit", str(data), "--events", "--posterior", "--prior", "F2=lognormal(1, 2)"]
     assert main(bad) == 2
     assert "'F2' is not sampled" in capsys.readouterr().err
+    assert main(["fit", str(data), "--random-F0"]) == 2
+    assert "--random-F0 needs --events" in capsys.readouterr().err
     out = tmp_path / "out"
-    argv = ["fit", str(data), "--events", "--posterior", "--json", "--quiet", "--out", str(out)]
+    argv = ["fit", str(data), "--events", "--random-F0", "--posterior", "--json", "--quiet"]
+    argv += ["--out", str(out)]
     argv += ["--chains", "2", "--samples", "20", "--warmup", "20"]
     argv += ["--prior", "F1_sd=lognormal(0.02, 3)"]
     assert main(argv) == 0
     captured = capsys.readouterr()
-    post = json.loads(captured.out)["posterior"]
+    report = json.loads(captured.out)
+    post = report["posterior"]
+    assert set(report["params"]) == {"alpha", "b"} and report["level"]["F0_sd"] > 0
     assert post["draws"] == 40 and post["priors"]["F1_sd"] == "lognormal(0.02, 3)"
-    assert set(post["hdi_95"]) == {"alpha", "b", "F0", "F1", "F1_sd", "noise_scale"}
+    assert set(post["hdi_95"]) == {"alpha", "b", "F0", "F0_sd", "F1", "F1_sd", "noise_scale"}
     assert "warmup of 20 steps is shorter than the 150" in captured.err
     idata = arviz.from_netcdf(out / "posterior.nc")
-    assert idata.posterior["F1_i"].shape[:2] == (2, 20)
+    assert idata.posterior["F1_i"].shape[:2] == idata.posterior["F0_i"].shape[:2] == (2, 20)
     for name in ("posterior_corner.png", "posterior_trace.png", "event_fit.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

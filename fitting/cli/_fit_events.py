@@ -39,11 +39,13 @@ def run_cli(args, prog: str = "granfric fit") -> int:
     if args.max_events is not None and args.max_events < 1:
         raise UsageError(f"{prog}: error: --max-events {args.max_events}: expected >= 1")
     if args.posterior:
-        from .._event_posterior import HYPER_NAMES
+        from .._event_posterior import HYPER_NAMES, LEVEL_NAMES
         from ._fit_posterior import check_cli_args
 
+        hyper = (*HYPER_NAMES, *(LEVEL_NAMES if args.random_F0 else ()), "noise_scale")
+        shared = [n for n in names if not (args.random_F0 and n == "F0")]
         try:
-            check_cli_args(args, names, (*HYPER_NAMES, "noise_scale"))
+            check_cli_args(args, shared, hyper)
         except ValueError as exc:
             raise UsageError(f"{prog}: error: {exc}") from None
     out = Path(args.out) if args.out else None
@@ -58,7 +60,7 @@ def run_cli(args, prog: str = "granfric fit") -> int:
             max_events=args.max_events,
             seed=args.seed,
         )
-        problem = EventProblem(recs, evs, names, init, g=dataset.g)
+        problem = EventProblem(recs, evs, names, init, g=dataset.g, random_F0=args.random_F0)
     except (DatasetError, ValueError) as exc:
         raise UsageError(f"{prog}: error: {str(exc).splitlines()[0]}") from None
     loss = args.loss or "huber"

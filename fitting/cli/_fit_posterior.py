@@ -79,9 +79,9 @@ def _sample(sampler, args, prog, priors, fit_result, problem, *data):
 def run_events_cli(args, recordings, events, problem, fit_result, prog):
     """The ``granfric fit --events --posterior`` part: the posterior of the random-threshold
     model given the recorded slips (``fitting.sample_event_posterior``)."""
-    from .._event_posterior import HYPER_NAMES, sample_event_posterior
+    from .._event_posterior import hyper_names, sample_event_posterior
 
-    priors = _cli_priors(args.prior, problem.free, (*HYPER_NAMES, "noise_scale"))
+    priors = _cli_priors(args.prior, problem.free, (*hyper_names(problem), "noise_scale"))
     return _sample(
         sample_event_posterior, args, prog, priors, fit_result, problem, recordings, events
     )

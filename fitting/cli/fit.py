@@ -39,6 +39,13 @@ def add_parser(sub) -> None:
         "catalogued slip from its own threshold (fitting.fit_events)",
     )
     p.add_argument(
+        "--random-F0",
+        action="store_true",
+        dest="random_F0",
+        help="with --events: each slip slides against its own dynamic level F0_i (fitted, or "
+        "sampled as F0_i ~ Normal(F0, F0_sd) with --posterior) instead of one shared F0",
+    )
+    p.add_argument(
         "--max-events",
         type=int,
         default=None,
@@ -131,7 +138,11 @@ def run(args) -> int:
         from ._fit_events import run_cli
 
         return run_cli(args, _PROG)
-    for flag, value in (("--max-events", args.max_events), ("--curve", args.curve)):
+    for flag, value in (
+        ("--max-events", args.max_events),
+        ("--curve", args.curve),
+        ("--random-F0", args.random_F0 or None),
+    ):
         if value is not None:
             raise UsageError(f"{_PROG}: error: {flag} needs --events")
     args.loss = args.loss or "l2"
