@@ -33,6 +33,7 @@ _FIT_NAMES = {
     "fit_events": "._event_fit",
     "EventFitResult": "._event_fit",
     "EventProblem": "._event_fit",
+    "dataset_recordings": "._event_fit",
     "plot_event_fit": "._event_fit",
     "gauss_newton": "._uncertainty",
     "sample_posterior": "._posterior",

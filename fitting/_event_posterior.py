@@ -40,7 +40,12 @@ the whole log density is one evaluation of the event fit's residuals and Jacobia
 The chains start from the least-squares optimum of ``fitting.fit_events`` and run in the
 coordinates whitened by its Laplace covariance (Gauss–Newton Hessian of the likelihood
 plus the priors' Hessian), through the same adaptation and chunked NUTS program as
-``fitting.sample_posterior``. See docs/event-fit.md, "Posterior".
+``fitting.sample_posterior``.
+
+**Per-event levels** (``random_F0``): each slip also has its own dynamic level F0_i (it
+slides against F0_i + F1_i (1 − θ) + b ẋ), F0_i ~ Normal(F0, F0_sd) truncated to
+F0_i > 0, sampled like F1_i; F0 and F0_sd are then hyperparameters (priors: F0 as the
+shared F0's, F0_sd log-normal around ``F0_SD_PRIOR``). See docs/event-fit.md, "Posterior".
 """
 
 from __future__ import annotations

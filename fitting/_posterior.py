@@ -835,7 +835,8 @@ def _bar(enabled, total, desc):
 
 # ---------------------------------------------------------------------- output
 def _label(name):
-    unit = {**PARAM_UNITS, "F1_sd": "Mg"}.get(name, "")  # F1_sd: the event posterior's
+    # F1_sd, F0_sd: the event posterior's spreads of the thresholds and levels
+    unit = {**PARAM_UNITS, "F1_sd": "Mg", "F0_sd": "Mg"}.get(name, "")
     return f"{name} ({unit})" if unit else name
 
 
