@@ -1,4 +1,5 @@
-"""Posterior benchmark (run: python benchmarks/bench_posterior.py [--chains 4 --samples 500]).
+"""Posterior benchmark (run: python benchmarks/bench_posterior.py [--chains 4 --samples 500]
+[--recording]).
 
 Whole process: ``granfric fit DATASET --posterior --chains 4 --samples 500 --warmup 500
 --json`` in a subprocess (import, load, compile, least-squares fit, warmup, sampling,
@@ -11,6 +12,11 @@ posterior costs (compiled, forward mode, one position), how many leapfrog steps 
 takes (mean over all draws) and where the time goes (fit, compiling the one sampler
 program, warmup, sampling), from the report's ``posterior.timings``. The chains run in two
 groups, one per CPU core (docs/fitting.md, "Posterior sampling").
+
+``--recording``: the event posterior on a real recording instead, ``granfric fit
+data/colas2019 --events --random-F0 --curve k168_V1100.csv.gz --max-events 4 --posterior
+... --json`` (4 catalogued slips, a level per slip; docs/event-fit.md, "Posterior"), with
+the same figures (no requirement is stated for it).
 """
 
 from __future__ import annotations
@@ -75,13 +81,21 @@ def main():
     ap.add_argument("--chains", type=int, default=4)
     ap.add_argument("--samples", type=int, default=500)
     ap.add_argument("--warmup", type=int, default=500)
+    ap.add_argument("--recording", action="store_true", help="the event posterior on k168_V1100")
     args = ap.parse_args()
     exe = Path(sys.executable).with_name("granfric")
     print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
-        n = write_dataset(Path(tmp))
-        print(f"dataset: {len(PICK)} curves, {n} points")
-        cmd = [str(exe), "fit", tmp, "--posterior", "--json", "--quiet"]
+        if args.recording:
+            cmd = [str(exe), "fit", str(ROOT / "data/colas2019"), "--events", "--random-F0"]
+            cmd += ["--curve", "k168_V1100.csv.gz", "--max-events", "4"]
+            cmd += ["--posterior", "--json", "--quiet"]
+            what = "granfric fit --events --random-F0 --posterior (k168_V1100, 4 slips)"
+        else:
+            n = write_dataset(Path(tmp))
+            print(f"dataset: {len(PICK)} curves, {n} points")
+            cmd = [str(exe), "fit", tmp, "--posterior", "--json", "--quiet"]
+            what = "granfric fit --posterior"
         cmd += ["--chains", str(args.chains), "--samples", str(args.samples)]
         cmd += ["--warmup", str(args.warmup)]
         t = time.perf_counter()
@@ -97,10 +111,12 @@ def main():
         f"CPU time of the run: {cpu:.0f} s (on a shared machine the wall time above includes "
         "waiting for the cores; CPU time / 2 bounds the wall time on 2 idle cores from below)"
     )
+    verdict = "" if args.recording else " (requirement <= 600 s) " + (
+        "PASS" if elapsed <= 600 else "FAIL"
+    )
     print(
-        f"whole process: granfric fit --posterior, {args.chains} chains x {args.samples} draws "
-        f"(warmup {args.warmup}): {elapsed:.0f} s (requirement <= 600 s) "
-        f"{'PASS' if elapsed <= 600 else 'FAIL'}"
+        f"whole process: {what}, {args.chains} chains x {args.samples} draws "
+        f"(warmup {args.warmup}): {elapsed:.0f} s{verdict}"
     )
     print(
         f"  least-squares fit {report['elapsed_s']:.1f} s, compiling the sampler "
@@ -116,10 +132,14 @@ def main():
         f"per warmup step {tm['leapfrog_per_warmup_step']:.1f}"
     )
     print(f"  divergences {post['divergences']}, draws {post['draws']}")
+    def num(x, spec):  # diagnostics of a chain that never moved are null in the JSON
+        return "n/a" if x is None else format(x, spec)
+
     for name in post["mean"]:
         print(
-            f"  {name:<6} mean {post['mean'][name]:.5g}  sd {post['sd'][name]:.3g}  "
-            f"R-hat {post['rhat'][name]:.3f}  ess_bulk {post['ess_bulk'][name]:.0f}"
+            f"  {name:<11} mean {num(post['mean'][name], '.5g')}  "
+            f"sd {num(post['sd'][name], '.3g')}  R-hat {num(post['rhat'][name], '.3f')}  "
+            f"ess_bulk {num(post['ess_bulk'][name], '.0f')}"
         )
     if proc.stderr.strip():
         print("stderr of the run:\n" + proc.stderr.strip())

@@ -952,7 +952,7 @@ def write_posterior(out_dir, result, *, force: bool = False):
     import tempfile
     from pathlib import Path
 
-    from granfric._io import atomic_write_bytes, atomic_write_text
+    from granfric._io import _new_file_mode, atomic_write_bytes, atomic_write_text
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -966,6 +966,7 @@ def write_posterior(out_dir, result, *, force: bool = False):
     os.close(fd)
     try:
         result.idata.to_netcdf(tmp)
+        os.chmod(tmp, _new_file_mode())  # mkstemp's file is owner-only; a plain open()'s is not
         os.replace(tmp, paths[0])
     finally:
         if os.path.exists(tmp):

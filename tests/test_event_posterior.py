@@ -206,3 +206,6 @@ def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
     assert idata.posterior["F1_i"].shape[:2] == idata.posterior["F0_i"].shape[:2] == (2, 20)
     for name in ("posterior_corner.png", "posterior_trace.png", "event_fit.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # every file gets the mode a plain open() gives (the netCDF is staged by mkstemp)
+    modes = {p.name: p.stat().st_mode & 0o777 for p in out.iterdir()}
+    assert len(set(modes.values())) == 1, modes
