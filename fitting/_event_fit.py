@@ -20,9 +20,15 @@ ramps on both sides are part of the model). Parameters:
   2 F1_i) pins F1_i, so F0 is identifiable from the event sizes. F1_i is parametrised
   by its logarithm so that no step of the optimiser can make a threshold fall below F0.
 
+With ``random_F0`` each event also has its own dynamic level: it slides against
+F0_i + F1_i (1 − θ) + b ẋ and starts at F0_i + F1_i, log F0_i is a third nuisance (started
+halfway between the event's onset and re-stick forces) and F0 is not shared; the result
+summarises the levels as it does the thresholds (``level``). Real recordings need it: their
+slips swing about levels that differ from slip to slip (docs/event-fit.md).
+
 The nuisances are *fitted jointly* with the shared parameters, not profiled: each
 Levenberg–Marquardt step solves the full normal equations through their block-arrow
-structure (2 columns per event coupled only to the 3 shared ones; the Schur complement,
+structure (2 or 3 columns per event coupled only to the shared ones; the Schur complement,
 as in bundle adjustment), which costs O(events) and gives the step a profile would give to
 first order, without an inner optimisation per event. The shared parameters' covariance
 is the marginal one (the Schur complement's inverse), so it carries the nuisances'
@@ -174,6 +180,9 @@ class EventProblem:
         g: gravity for recordings that do not state it.
         pad_to: pad every window to at least this many samples (problems of one shape
             share one compilation).
+        random_F0: a dynamic level F0_i per event (a third nuisance, log F0_i, after log
+            F1_i and u_i) instead of a shared F0; "F0" is then dropped from ``free``, and
+            ``init`` F0 is only the fallback start of a level.
     """
 
     def __init__(
