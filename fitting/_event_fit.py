@@ -629,6 +629,25 @@ def _number(x):
     return x if math.isfinite(x) else None
 
 
+def _spread(values, var_log, name) -> dict:
+    """Mean and standard deviation of per-event values (thresholds F1_i or levels F0_i),
+    each with its standard error. ``var_log``: each value's estimation variance in its
+    log (conditional on the shared parameters); its mean, times value², is subtracted from
+    the sample variance, so what is left is the values' own spread."""
+    E = values.size
+    with np.errstate(all="ignore"):
+        var = float(np.mean(var_log * values**2))
+        sd_raw = float(np.std(values, ddof=1)) if E > 1 else math.nan
+        sd = math.sqrt(max(sd_raw**2 - var, 0.0)) if E > 1 and math.isfinite(var) else math.nan
+        return {
+            f"{name}_mean": _number(np.mean(values)),
+            f"{name}_sd": _number(sd),
+            f"{name}_mean_stderr": _number(sd_raw / math.sqrt(E)) if E > 1 else None,
+            f"{name}_sd_stderr": _number(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
+            f"{name}_sd_raw": _number(sd_raw),
+        }
+
+
 class _Progress:
     def __init__(self, enabled):
         self.enabled = enabled
@@ -730,40 +749,11 @@ def fit_events(
 
     ev = problem.event_values(theta)
     F1_i = ev["F1_i"]
-    with np.errstate(all="ignore"):
-        # Per-event estimation variance of F1_i (conditional on the shared parameters),
-        # subtracted from the sample variance: what is left is the thresholds' own spread.
-        var_F1 = float(np.mean(s2 * Hee_inv[:, 0, 0] * F1_i**2))
-        sd_raw = float(np.std(F1_i, ddof=1)) if E > 1 else math.nan
-        sd = (
-            math.sqrt(max(sd_raw**2 - var_F1, 0.0)) if E > 1 and math.isfinite(var_F1) else math.nan
-        )
-        threshold = dict(
-            F1_mean=_number(np.mean(F1_i)),
-            F1_sd=_number(sd),
-            F1_mean_stderr=_number(sd_raw / math.sqrt(E)) if E > 1 else None,
-            F1_sd_stderr=_number(sd / math.sqrt(2 * (E - 1))) if E > 1 else None,
-            F1_sd_raw=_number(sd_raw),
-        )
-        level = None
-        if problem.random_F0:
-            # the same summary of the per-event levels F0_i
-            F0_i = ev["F0_i"]
-            var_F0 = float(np.mean(s2 * Hee_inv[:, 2, 2] * F0_i**2))
-            sd0_raw = float(np.std(F0_i, ddof=1)) if E > 1 else math.nan
-            sd0 = (
-                math.sqrt(max(sd0_raw**2 - var_F0, 0.0))
-                if E > 1 and math.isfinite(var_F0)
-                else math.nan
-            )
-            level = dict(
-                F0_mean=_number(np.mean(F0_i)),
-                F0_sd=_number(sd0),
-                F0_mean_stderr=_number(sd0_raw / math.sqrt(E)) if E > 1 else None,
-                F0_sd_stderr=_number(sd0 / math.sqrt(2 * (E - 1))) if E > 1 else None,
-                F0_sd_raw=_number(sd0_raw),
-            )
-            values["F0"] = float(np.mean(F0_i))
+    threshold = _spread(F1_i, s2 * Hee_inv[:, 0, 0], "F1")
+    level = None
+    if problem.random_F0:  # the same summary of the per-event levels F0_i
+        level = _spread(ev["F0_i"], s2 * Hee_inv[:, 2, 2], "F0")
+        values["F0"] = float(np.mean(ev["F0_i"]))
 
     with np.errstate(all="ignore"):  # garbage in gives inf here; reported as None
         raw = np.where(problem.mask, F_model - problem.y, 0.0)
