@@ -143,6 +143,12 @@ def as_recording(obj, g: float = 9.81, name: str | None = None) -> Recording:
     return Recording(t=t, F=F, k=rec["k"], M=rec["M"], V=rec["V"], g=rec["g"], name=label)
 
 
+def shared_free(free, random_F0: bool) -> tuple[str, ...]:
+    """The shared parameters fitted of ``free``: with ``random_F0`` each event has its own
+    level F0_i (a nuisance like F1_i), so F0 is not shared."""
+    return tuple(n for n in free if not (random_F0 and n == "F0"))
+
+
 def _windows_of(events) -> dict:
     """t_onset, t_restick, F_onset arrays from a list of event dicts or a dict of arrays."""
     if isinstance(events, Mapping):
@@ -208,11 +214,9 @@ class EventProblem:
                 f"got {','.join(free) or 'none'}"
             )
         self.random_F0 = bool(random_F0)
-        if self.random_F0:
-            # each event has its own level F0_i (a nuisance like F1_i): no shared F0
-            free = tuple(n for n in free if n != "F0")
-            if not free:
-                raise ValueError("with random_F0 some shared parameter other than F0 must be free")
+        free = shared_free(free, self.random_F0)
+        if not free:
+            raise ValueError("with random_F0 some shared parameter other than F0 must be free")
         #: per-event parameters: log F1_i, u_i (and log F0_i with random_F0)
         self.n_per_event = 3 if self.random_F0 else 2
         self.recordings, self.free = recs, free

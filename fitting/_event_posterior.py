@@ -72,7 +72,6 @@ from ._event_fit import (
     fit_events,
 )
 from ._posterior import (
-    LOSSES,
     NOISE_PRIOR,
     PAPER_VALUES,
     PRIOR_FACTOR,
@@ -80,12 +79,14 @@ from ._posterior import (
     PosteriorWarning,
     Prior,
     _arviz,
+    _check_sampler_args,
     _gradient_seconds,
     _log_likelihood,
     _run_chains,
     _Say,
     _short_warmup,
     _summarise,
+    _with_gradient,
     override_priors,
     parse_prior,
 )
@@ -100,9 +101,9 @@ HYPER_NAMES = ("F1", "F1_sd")
 LEVEL_NAMES = ("F0", "F0_sd")
 
 
-def hyper_names(problem: EventProblem) -> tuple[str, ...]:
-    """The sampled hyperparameters of a problem (thresholds', and levels' if random)."""
-    return HYPER_NAMES + (LEVEL_NAMES if problem.random_F0 else ())
+def hyper_names(random_F0: bool) -> tuple[str, ...]:
+    """The sampled hyperparameters: the thresholds', and the levels' with ``random_F0``."""
+    return HYPER_NAMES + (LEVEL_NAMES if random_F0 else ())
 
 
 def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
@@ -195,21 +196,10 @@ class _EventTarget:
             grad = jnp.concatenate([g_shared, g_event, jnp.zeros(self.n_hyper), dls[None]])
             return value, grad
 
-        @jax.custom_vjp
-        def loglik(x):
-            return loglik_and_grad(x)[0]
-
-        def fwd(x):
-            v, g = loglik_and_grad(x)
-            return v, g
-
-        def bwd(g, ct):
-            return (ct * g,)
-
-        loglik.defvjp(fwd, bwd)
+        loglik = _with_gradient(loglik_and_grad)
 
         shared_priors = [prior[name] for name in free]
-        hyper_priors = [prior[name] for name in hyper_names(problem)]
+        hyper_priors = [prior[name] for name in hyper_names(rF0)]
         p_s = prior["noise_scale"]
         nt = self.nt
 
@@ -324,11 +314,7 @@ def sample_event_posterior(
         :class:`fitting.PosteriorWarning` and listed in ``warnings``.
     """
     t_begin = time.monotonic()
-    if loss not in LOSSES:
-        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
-    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
-        if not (isinstance(value, int | np.integer) and value >= low):
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    _check_sampler_args(loss, chains, samples, warmup)
     if problem is None:
         problem = EventProblem(recordings, events, free, init, g=g, random_F0=random_F0)
     elif random_F0 and not problem.random_F0:
@@ -361,7 +347,7 @@ def sample_event_posterior(
     x = target.center + z @ target.L.T
     nf, nt, P = problem.n_free, target.nt, problem.n_per_event
     posterior = {name: np.exp(x[..., j]) for j, name in enumerate(problem.free)}
-    for j, name in enumerate(hyper_names(problem)):
+    for j, name in enumerate(hyper_names(problem.random_F0)):
         posterior[name] = np.exp(x[..., nt + j])
     posterior["noise_scale"] = np.exp(x[..., -1])
     ev = x[..., nf:nt].reshape(chains, samples, -1, P)
@@ -387,7 +373,7 @@ def sample_event_posterior(
             model="random-threshold slips (event-conditioned)",
         ),
     )
-    reported = [*problem.free, *hyper_names(problem), "noise_scale"]
+    reported = [*problem.free, *hyper_names(problem.random_F0), "noise_scale"]
     summary, messages = _summarise(az, idata, reported, prior, chains, samples)
     if not fit_result.converged:
         messages.insert(

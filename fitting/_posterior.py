@@ -279,6 +279,31 @@ def _log_likelihood(r, log_s, loss):
     return -jnp.sum(terms) - r.size * log_s
 
 
+def _check_sampler_args(loss, chains, samples, warmup) -> None:
+    """The samplers' common settings, refused with a clear error before any work."""
+    if loss not in LOSSES:
+        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
+    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
+        if not (isinstance(value, int | np.integer) and value >= low):
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+
+
+def _with_gradient(value_and_grad, value=None):
+    """A scalar function whose reverse-mode derivative is the gradient ``value_and_grad``
+    returns with its value (one call), for samplers that call ``jax.value_and_grad``;
+    ``value`` (default: ``value_and_grad``'s value) computes the value alone."""
+
+    @jax.custom_vjp
+    def wrapped(z):
+        return value(z) if value is not None else value_and_grad(z)[0]
+
+    def bwd(g, ct):
+        return (ct * g,)
+
+    wrapped.defvjp(value_and_grad, bwd)
+    return wrapped
+
+
 def _forward_value_and_grad(f):
     """f: R^D -> R as a function whose reverse-mode derivative is computed in forward mode
     (D tangents in one vmapped JVP), for samplers that call ``jax.value_and_grad``."""
@@ -291,19 +316,7 @@ def _forward_value_and_grad(f):
         g, v = jax.jacfwd(twice, has_aux=True)(z)
         return v, g
 
-    @jax.custom_vjp
-    def wrapped(z):
-        return f(z)
-
-    def fwd(z):
-        v, g = value_and_grad(z)
-        return v, g
-
-    def bwd(g, ct):
-        return (ct * g,)
-
-    wrapped.defvjp(fwd, bwd)
-    return wrapped, value_and_grad
+    return _with_gradient(value_and_grad, f), value_and_grad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -435,11 +448,7 @@ def sample_posterior(
     from ._problem import DEFAULT_FREE, FitProblem
 
     t_begin = time.monotonic()
-    if loss not in LOSSES:
-        raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
-    for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
-        if not (isinstance(value, int | np.integer) and value >= low):
-            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    _check_sampler_args(loss, chains, samples, warmup)
     free = tuple(DEFAULT_FREE if free is None else free)
     if problem is None:
         problem = FitProblem(dataset, free, init, method=method)

@@ -39,13 +39,13 @@ def run_cli(args, prog: str = "granfric fit") -> int:
     if args.max_events is not None and args.max_events < 1:
         raise UsageError(f"{prog}: error: --max-events {args.max_events}: expected >= 1")
     if args.posterior:
-        from .._event_posterior import HYPER_NAMES, LEVEL_NAMES
+        from .._event_fit import shared_free
+        from .._event_posterior import hyper_names
         from ._fit_posterior import check_cli_args
 
-        hyper = (*HYPER_NAMES, *(LEVEL_NAMES if args.random_F0 else ()), "noise_scale")
-        shared = [n for n in names if not (args.random_F0 and n == "F0")]
+        hyper = (*hyper_names(args.random_F0), "noise_scale")
         try:
-            check_cli_args(args, shared, hyper)
+            check_cli_args(args, shared_free(names, args.random_F0), hyper)
         except ValueError as exc:
             raise UsageError(f"{prog}: error: {exc}") from None
     out = Path(args.out) if args.out else None

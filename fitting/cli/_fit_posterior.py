@@ -81,7 +81,8 @@ def run_events_cli(args, recordings, events, problem, fit_result, prog):
     model given the recorded slips (``fitting.sample_event_posterior``)."""
     from .._event_posterior import hyper_names, sample_event_posterior
 
-    priors = _cli_priors(args.prior, problem.free, (*hyper_names(problem), "noise_scale"))
+    hyper = (*hyper_names(problem.random_F0), "noise_scale")
+    priors = _cli_priors(args.prior, problem.free, hyper)
     return _sample(
         sample_event_posterior, args, prog, priors, fit_result, problem, recordings, events
     )
