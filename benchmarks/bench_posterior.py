@@ -124,8 +124,9 @@ def main():
         f"warmup {tm['warmup_s']:.1f} s, sampling {tm['sampling_s']:.1f} s"
     )
     print(
-        f"  one gradient of the log posterior: {1e3 * tm['gradient_s']:.1f} ms "
-        f"({report['n_points']} points, forward mode, one position)"
+        f"  sampling wall time per leapfrog step (one gradient of the log posterior, NUTS "
+        f"included): {1e3 * tm['leapfrog_step_s']:.1f} ms ({report['n_points']} points, "
+        "forward mode)"
     )
     print(
         f"  leapfrog steps per draw: {tm['leapfrog_per_draw']:.1f} (mean over all draws), "

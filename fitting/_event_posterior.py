@@ -80,7 +80,6 @@ from ._posterior import (
     Prior,
     _arviz,
     _check_sampler_args,
-    _gradient_seconds,
     _log_likelihood,
     _run_chains,
     _Say,
@@ -228,8 +227,15 @@ class _EventTarget:
 
         # ---- centre and Laplace whitening
         theta_star = np.asarray(theta_star, float)
-        r0, Jg0, Je0, _ = (np.asarray(t) for t in jax.jit(blocks)(jnp.asarray(theta_star)))
-        r0, Jg0, Je0 = r0[:, :-1], Jg0[:, :-1], Je0[:, :-1]  # the data's rows
+        # Where every model slip re-sticks (a converged least-squares fit), its sliding
+        # continuation is the re-sticking slip itself, so the least-squares fit's own
+        # residuals and Jacobian, compiled already, are the likelihood's: no compilation of
+        # the model for this alone. A slip that slides on at the start needs the
+        # continuation.
+        r0, Jg0, Je0, ok0 = problem.blocks(theta_star)
+        if not np.all(ok0):
+            r0, Jg0, Je0, _ = (np.asarray(t) for t in jax.jit(blocks)(jnp.asarray(theta_star)))
+            r0, Jg0, Je0 = r0[:, :-1], Jg0[:, :-1], Je0[:, :-1]  # the data's rows
         rr = r0[problem.mask]
         if loss == "l2":
             s0 = math.sqrt(float(rr @ rr) / max(rr.size - self.nt, 1))
@@ -342,7 +348,6 @@ def sample_event_posterior(
             say,
             devices,
         )
-        best = _gradient_seconds(jax.value_and_grad(target.logdensity), target.D)
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T
     nf, nt, P = problem.n_free, target.nt, problem.n_per_event
@@ -397,7 +402,7 @@ def sample_event_posterior(
             max_doublings=max_doublings,
             random_F0=problem.random_F0,
         ),
-        timings=run.timings(best, t_begin),
+        timings=run.timings(t_begin),
     )
     for message in messages:
         warnings.warn(message, PosteriorWarning, stacklevel=2)

@@ -316,17 +316,16 @@ def _forward_value_and_grad(f):
         g, v = jax.jacfwd(twice, has_aux=True)(z)
         return v, g
 
-    return _with_gradient(value_and_grad, f), value_and_grad
+    return _with_gradient(value_and_grad, f)
 
 
 @dataclasses.dataclass(frozen=True)
 class _Target:
     """The sampled density in whitened coordinates z (x = center + L z), and what maps its
     draws back: ``logdensity`` (value with a forward-mode custom VJP, for blackjax),
-    ``value_and_grad`` (the same, as a plain function), D = len(z)."""
+    D = len(z)."""
 
     logdensity: object
-    value_and_grad: object
     center: np.ndarray
     L: np.ndarray
     D: int
@@ -390,8 +389,8 @@ def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
         value = log_posterior_x(to_x(z))
         return jnp.where(jnp.isnan(value), -jnp.inf, value)
 
-    logdensity, value_and_grad = _forward_value_and_grad(log_density_z)
-    return _Target(logdensity, value_and_grad, center, L, D, sample_noise)
+    logdensity = _forward_value_and_grad(log_density_z)
+    return _Target(logdensity, center, L, D, sample_noise)
 
 
 # ---------------------------------------------------------------------- sampler
@@ -462,7 +461,7 @@ def sample_posterior(
     prior = _resolve_priors(free, priors, sample_noise)
 
     target = _build_target(problem, theta_star, loss, prior, sample_noise)
-    logdensity, value_and_grad, D = target.logdensity, target.value_and_grad, target.D
+    logdensity, D = target.logdensity, target.D
     center, L = target.center, target.L
 
     # ---- warmup and sampling: one compiled chunk program, chains sharded over devices
@@ -471,8 +470,6 @@ def sample_posterior(
         logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices
     )
     z, lp, diverging, n_steps, accept = run.draws
-
-    best = _gradient_seconds(value_and_grad, D)
 
     # ---- back to physical parameters, ArviZ
     x = center + z @ L.T
@@ -516,7 +513,7 @@ def sample_posterior(
             method=problem.method,
             max_doublings=max_doublings,
         ),
-        timings=run.timings(best, t_begin),
+        timings=run.timings(t_begin),
     )
     for message in messages:
         warnings.warn(message, PosteriorWarning, stacklevel=2)
@@ -535,11 +532,23 @@ class _ChainRun:
     n_devices: int
     warmup_leapfrog: float  # mean leapfrog steps per warmup step
     warmup_divergences: int
+    groups: tuple  # the chain indices of each device's group
 
-    def timings(self, gradient_s, t_begin) -> dict:
+    def leapfrog_step_s(self) -> float:
+        """Sampling wall time per leapfrog step: what one gradient of the log density costs
+        inside the sampler, NUTS's bookkeeping included. A device's vmapped chains build
+        their trees in lockstep (each draw takes as many steps as its longest tree in the
+        group) and the devices run side by side, so the wall time is that of the group with
+        the most lockstep steps. (Measured from the run: timing a gradient apart would cost
+        one more compilation of the model, seconds to tens of seconds.)"""
+        steps = np.asarray(self.draws[3])
+        lockstep = max(int(np.sum(np.max(steps[g], axis=0))) for g in self.groups)
+        return self.sampling_s / max(lockstep, 1)
+
+    def timings(self, t_begin) -> dict:
         """The summary's ``timings`` object (``t_begin``: ``time.monotonic()`` at the start)."""
         return dict(
-            gradient_s=gradient_s,
+            leapfrog_step_s=self.leapfrog_step_s(),
             step_size=[float(t) for t in self.step_size],
             devices=self.n_devices,
             compile_s=self.compile_s,
@@ -550,19 +559,6 @@ class _ChainRun:
             sampling_s=self.sampling_s,
             total_s=time.monotonic() - t_begin,
         )
-
-
-def _gradient_seconds(value_and_grad, D) -> float:
-    """Best of 5 timings of one compiled value-and-gradient at the centre (z = 0)."""
-    vg = jax.jit(value_and_grad)
-    z0 = jnp.zeros(D)
-    jax.block_until_ready(vg(z0))
-    best = math.inf
-    for _ in range(5):
-        t = time.perf_counter()
-        jax.block_until_ready(vg(z0))
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def _short_warmup(warmup) -> list[str]:
@@ -760,6 +756,7 @@ def _run_chains(
         if warm_steps
         else 0.0,
         warmup_divergences=int(sum(np.sum(d) for d in warm_div)),
+        groups=tuple(groups),
     )
 
 
