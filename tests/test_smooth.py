@@ -93,3 +93,37 @@ def test_steady_sliding_is_recognised():
     c = gf.smooth_cycle(P, gf.Apparatus.paper_fig5(12.4e-3))
     assert c.regime == "steady-sliding"
     assert np.isnan(float(c.period))
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("smoothing", 0.0), ("smoothing", -1e-3), ("smoothing", float("nan")), ("relaxation", 0.0)],
+)
+def test_invalid_smoothing_scale_is_an_error_naming_it(field, value):
+    app = CASES["fig2"]
+    with pytest.raises(ValueError, match=rf"{field} = {value!r} is invalid: expected a finite"):
+        gf.smooth_cycle(P, app, **{field: value})
+    with pytest.raises(ValueError, match=rf"{field} = {value!r} is invalid"):
+        gf.simulate_smooth(P, app, jnp.linspace(0.0, 1.0, 3), **{field: value})
+
+
+def test_every_smoothing_scale_shares_one_compiled_solver():
+    """ε is traced, not static: a convergence study or a fit at another ε compiles nothing."""
+    import jax.monitoring
+
+    compiles = []
+    listening = [False]
+
+    def listener(event, duration, **kwargs):
+        if listening[0] and event == "/jax/core/compile/backend_compile_duration":
+            compiles.append(duration)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    app = CASES["fig2"]
+    periods = [float(gf.smooth_cycle(P, app, smoothing=1e-2, t_end=9.0).period)]
+    listening[0] = True
+    for eps in (2e-3, 5e-4):
+        periods.append(float(gf.smooth_cycle(P, app, smoothing=eps, t_end=9.0).period))
+    listening[0] = False
+    assert compiles == []
+    assert len(set(periods)) == 3  # the scale does reach the solver
