@@ -47,7 +47,7 @@ from ._dimensionless import (
     velocity_scale,
 )
 from ._friction import avrami_exponent_term
-from ._params import Apparatus, FrictionParams, in_graph_valid
+from ._params import Apparatus, FrictionParams, _check_field, in_graph_valid
 from ._results import (
     INVALID_INPUT,
     OK,
@@ -204,14 +204,21 @@ class _EventRegulaFalsi(optx.AbstractRootFinder):
 
 
 class SolverOptions(eqx.Module):
-    """Numerical settings of the exact solver (dimensionless tolerances)."""
+    """Numerical settings of the exact solver (dimensionless tolerances).
+
+    The tolerances are arrays, not Python floats, which ``eqx.filter_jit`` would treat as
+    static: every tolerance shares one compiled program."""
 
     solver: diffrax.AbstractSolver = diffrax.Dopri5()
-    rtol: float = 1e-10
-    atol: float = 1e-12
+    rtol: jax.Array = eqx.field(default=1e-10, converter=jnp.asarray)
+    atol: jax.Array = eqx.field(default=1e-12, converter=jnp.asarray)
     max_steps: int = eqx.field(static=True, default=4096)
     max_segments: int = eqx.field(static=True, default=24)
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
+
+    def __check_init__(self):
+        for name in ("rtol", "atol"):
+            _check_field("", name, getattr(self, name), "", ">0")
 
 
 def _horizon(d: Dimensionless):

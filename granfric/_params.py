@@ -24,7 +24,8 @@ def _as_float_array(x):
 
 
 def _check_field(cls_name: str, name: str, value, unit: str, rule: str) -> None:
-    """Raise ValueError naming the field, its value and unit if a concrete value is invalid.
+    """Raise ValueError naming the field, its value and unit if a concrete value is invalid
+    (``cls_name`` empty: the value is a function's keyword argument, named alone).
 
     Tracers (inside jit/vmap/grad) are not checked here: those paths check in-graph and
     report through a status code instead (see ``Cycle.status``).
@@ -46,8 +47,9 @@ def _check_field(cls_name: str, name: str, value, unit: str, rule: str) -> None:
         bad = arr[tuple(bad_index)] if arr.ndim else arr.item()
         where = f"[{', '.join(map(str, bad_index))}]" if arr.ndim else ""
         unit_txt = f" {unit}" if unit else ""
+        label = f"{cls_name}.{name}" if cls_name else name  # no class: a keyword argument
         raise ValueError(
-            f"{cls_name}.{name}{where} = {float(bad)!r}{unit_txt} is invalid: "
+            f"{label}{where} = {float(bad)!r}{unit_txt} is invalid: "
             f"expected {expected} ({unit or 'dimensionless'})"
         )
 

@@ -58,7 +58,7 @@ from ._dimensionless import (
 )
 from ._exact import _sanitise
 from ._friction import avrami_exponent_term
-from ._params import Apparatus, FrictionParams
+from ._params import Apparatus, FrictionParams, _check_field
 from ._results import (
     INVALID_INPUT,
     OK,
@@ -129,26 +129,19 @@ def _controller(rtol, atol, d):
 
 class SmoothOptions(eqx.Module):
     # Arrays, not Python floats: ``eqx.filter_jit`` would treat a float as static and
-    # compile the solver again for every smoothing scale (a convergence study, a fit with
-    # another ε); as arrays, every ε shares one compiled program.
+    # compile the solver again for every smoothing scale or tolerance (a convergence study,
+    # a fit with another ε); as arrays, they all share one compiled program.
     smoothing: jax.Array = eqx.field(converter=jnp.asarray)
     relaxation: jax.Array = eqx.field(converter=jnp.asarray)
     solver: diffrax.AbstractSolver
-    rtol: float
-    atol: float
+    rtol: jax.Array = eqx.field(converter=jnp.asarray)
+    atol: jax.Array = eqx.field(converter=jnp.asarray)
     max_steps: int = eqx.field(static=True)
     adjoint: diffrax.AbstractAdjoint
 
     def __check_init__(self):
-        for name in ("smoothing", "relaxation"):
-            value = getattr(self, name)
-            if isinstance(value, jax.core.Tracer):
-                continue  # a traced value: an invalid one gives NaN observables, as elsewhere
-            if not bool(jnp.all(jnp.isfinite(value) & (value > 0))):
-                raise ValueError(
-                    f"{name} = {value.tolist()!r} is invalid: expected a finite value > 0 "
-                    "(dimensionless)"
-                )
+        for name in ("smoothing", "relaxation", "rtol", "atol"):
+            _check_field("", name, getattr(self, name), "", ">0")
 
 
 def _solve(d, sc, t_end, opts: SmoothOptions, saveat):

@@ -83,3 +83,36 @@ def assert_early_slip_asymptotics(tau, v, F, *, F1g, alpha, b, M, Fmax):
         },
         rtol=0.005,
     )
+
+
+class _CompileCounter:
+    """XLA compilations while ``counting`` (JAX's monitoring events; jax keeps listeners for
+    the process's life, so one listener is registered and switched on and off)."""
+
+    def __init__(self):
+        self.counting = False
+        self.compiles = 0
+        import jax.monitoring
+
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+
+    def _listen(self, event, duration, **kwargs):
+        if self.counting and event == "/jax/core/compile/backend_compile_duration":
+            self.compiles += 1
+
+
+_COUNTER = None
+
+
+def count_compilations(fn):
+    """The number of XLA compilations that calling ``fn()`` performs (and its result)."""
+    global _COUNTER
+    if _COUNTER is None:
+        _COUNTER = _CompileCounter()
+    before = _COUNTER.compiles
+    _COUNTER.counting = True
+    try:
+        out = fn()
+    finally:
+        _COUNTER.counting = False
+    return _COUNTER.compiles - before, out

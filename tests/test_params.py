@@ -1,12 +1,14 @@
 """Parameter pytrees: validation at construction, immutability, dimensionless conversion."""
 
 import dataclasses
+import math
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import count_compilations
 
 import granfric as gf
 
@@ -148,3 +150,24 @@ def test_parameters_pass_through_vmap_and_grad():
     assert out.shape == (2,)
     g = jax.grad(lambda p: gf.fluidization(0.01, p.alpha, p.n))(gf.FrictionParams.paper())
     assert isinstance(g, gf.FrictionParams) and float(g.alpha) > 0
+
+
+@pytest.mark.parametrize("field, value", [("rtol", 0.0), ("atol", -1e-9), ("rtol", math.nan)])
+def test_invalid_solver_tolerance_is_an_error_naming_it(field, value):
+    app = gf.Apparatus.paper_fig2()
+    params = gf.FrictionParams.paper()
+    for solve in (gf.stick_slip_cycle, gf.smooth_cycle):
+        with pytest.raises(ValueError, match=rf"{field} = {value!r} is invalid: expected a"):
+            solve(params, app, **{field: value})
+
+
+def test_every_tolerance_shares_one_compiled_cycle_solver():
+    params, app = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
+    periods = [float(gf.stick_slip_cycle(params, app, rtol=1e-6, atol=1e-8).period)]
+    for rtol in (1e-7, 1e-9):
+        n, cycle = count_compilations(
+            lambda r=rtol: gf.stick_slip_cycle(params, app, rtol=r, atol=1e-2 * r)
+        )
+        assert n == 0, rtol
+        periods.append(float(cycle.period))
+    assert len(set(periods)) == 3  # the tolerance does reach the solver

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import assert_close_pairs
+from helpers import assert_close_pairs, count_compilations
 from reference import reference_trajectory
 
 import granfric as gf
@@ -107,23 +107,13 @@ def test_invalid_smoothing_scale_is_an_error_naming_it(field, value):
         gf.simulate_smooth(P, app, jnp.linspace(0.0, 1.0, 3), **{field: value})
 
 
-def test_every_smoothing_scale_shares_one_compiled_solver():
-    """ε is traced, not static: a convergence study or a fit at another ε compiles nothing."""
-    import jax.monitoring
-
-    compiles = []
-    listening = [False]
-
-    def listener(event, duration, **kwargs):
-        if listening[0] and event == "/jax/core/compile/backend_compile_duration":
-            compiles.append(duration)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
+def test_every_smoothing_scale_and_tolerance_shares_one_compiled_solver():
+    """ε and the tolerances are traced, not static: a convergence study or a fit at another
+    ε compiles nothing."""
     app = CASES["fig2"]
     periods = [float(gf.smooth_cycle(P, app, smoothing=1e-2, t_end=9.0).period)]
-    listening[0] = True
-    for eps in (2e-3, 5e-4):
-        periods.append(float(gf.smooth_cycle(P, app, smoothing=eps, t_end=9.0).period))
-    listening[0] = False
-    assert compiles == []
-    assert len(set(periods)) == 3  # the scale does reach the solver
+    for kwargs in (dict(smoothing=2e-3), dict(smoothing=5e-4), dict(rtol=1e-7, atol=1e-9)):
+        n, c = count_compilations(lambda kw=kwargs: gf.smooth_cycle(P, app, t_end=9.0, **kw))
+        assert n == 0, kwargs
+        periods.append(float(c.period))
+    assert len(set(periods)) == 4  # each setting does reach the solver
