@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
-from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, _acceleration, _slip_field
+from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, _acceleration, _slip_field
 from ._params import Apparatus, FrictionParams, in_graph_valid
 
 
@@ -151,4 +151,6 @@ def critical_velocity(
     """
     k, M, g = (jnp.asarray(x, dtype=float) for x in (k, M, g))
     Apparatus(k=k, M=M, V=1.0, g=g)  # a concrete invalid k, M or g: ValueError naming it
-    return _critical(params, k, M, g, rtol, atol, iterations)
+    # As arrays the tolerances are traced, not static: every tolerance shares one program.
+    tolerances = SolverOptions(rtol=rtol, atol=atol)  # a bad tolerance: ValueError naming it
+    return _critical(params, k, M, g, tolerances.rtol, tolerances.atol, iterations)

@@ -58,7 +58,8 @@ def _vc_of(theta):
     return gf.critical_velocity(params, k, mass, g)
 
 
-_vc_jit = jax.jit(_vc_of)
+# One compiled program gives the gradient and the values the central differences take.
+_vc_and_grad = jax.jit(jax.value_and_grad(_vc_of))
 GRAD_NAMES = ("alpha", "b", "F1", "n", "k", "M", "g")
 # About 10x the worst relative difference measured against a central difference, step 1e-5
 # (2e-7, in n; dV_c/dg is exact: V_c is proportional to g).
@@ -67,12 +68,13 @@ GRAD_RTOL = 2e-6
 
 def test_gradient_matches_central_differences():
     theta = jnp.array([146.99, 0.392, 0.22, 2.0, 1077.0, M, 9.81])
-    grad = np.asarray(jax.grad(_vc_of)(theta))
+    grad = np.asarray(_vc_and_grad(theta)[1])
     assert np.all(np.isfinite(grad))
     for i, name in enumerate(GRAD_NAMES):
         h = 1e-5 * float(theta[i])
         step = jnp.zeros(len(theta)).at[i].set(h)
-        fd = (float(_vc_jit(theta + step)) - float(_vc_jit(theta - step))) / (2 * h)
+        up, down = (float(_vc_and_grad(theta + sign * step)[0]) for sign in (1, -1))
+        fd = (up - down) / (2 * h)
         assert grad[i] == pytest.approx(fd, rel=GRAD_RTOL), name
 
 
