@@ -557,6 +557,28 @@ def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     )
 
 
+def _bucketed(ts):
+    """Concrete save times padded (repeating the last) to a bucket length, and their count.
+
+    A compiled trajectory is specialised to the number of save times, so without buckets
+    every new time grid in a session (a notebook, a test, a plot) compiled the solver again;
+    with them, all grids of up to 16 times share one program, up to 32 the next, and so on
+    (beyond 65536 times, multiples of 16384, so padding never costs more than a quarter).
+    Traced times (inside a user's jit or vmap) keep their length: the shape is fixed there.
+    """
+    n = ts.shape[-1]
+    if isinstance(ts, jax.core.Tracer) or ts.ndim != 1 or n == 0:
+        return ts, n
+    size = max(16, 1 << (n - 1).bit_length()) if n <= 65536 else -(-n // 16384) * 16384
+    if size == n:
+        return ts, n
+    return jnp.concatenate([ts, jnp.full(size - n, ts[-1], ts.dtype)]), n
+
+
+def _unpadded(trajectory, n):
+    return jax.tree.map(lambda x: x[..., :n], trajectory)
+
+
 def simulate_exact(
     params: FrictionParams,
     apparatus: Apparatus,
@@ -585,6 +607,6 @@ def simulate_exact(
         A :class:`Trajectory` with t, x, v, dx = V t − x, and the friction force F (N).
     """
     opts = SolverOptions(solver, rtol, atol, 4096, 24, adjoint)
-    ts = jnp.atleast_1d(jnp.asarray(ts, dtype=float))
+    ts, n = _bucketed(jnp.atleast_1d(jnp.asarray(ts, dtype=float)))
     with status_reported_checks():  # a failed solve is reported as NaN
-        return _trajectory(params, apparatus, ts, opts, max_steps)
+        return _unpadded(_trajectory(params, apparatus, ts, opts, max_steps), n)

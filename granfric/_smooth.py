@@ -56,7 +56,7 @@ from ._dimensionless import (
     time_scale,
     velocity_scale,
 )
-from ._exact import _sanitise
+from ._exact import _bucketed, _sanitise, _unpadded
 from ._friction import avrami_exponent_term
 from ._params import Apparatus, FrictionParams, _check_field
 from ._results import (
@@ -221,8 +221,9 @@ def simulate_smooth(
     ts = jnp.atleast_1d(jnp.asarray(ts, dtype=float))
     if not isinstance(ts, jax.core.Tracer) and bool(jnp.any(ts < 0)):
         raise ValueError(f"ts must be times >= 0 s (from the start, relaxed at rest); got {ts}")
+    ts, n = _bucketed(ts)  # one compiled program per bucket of grid lengths
     with status_reported_checks():  # a failed solve is reported as NaN
-        return _simulate(params, apparatus, ts, opts)
+        return _unpadded(_simulate(params, apparatus, ts, opts), n)
 
 
 # --- cycle observables of a smoothed run ------------------------------------------------

@@ -85,34 +85,36 @@ def assert_early_slip_asymptotics(tau, v, F, *, F1g, alpha, b, M, Fmax):
     )
 
 
-class _CompileCounter:
-    """XLA compilations while ``counting`` (JAX's monitoring events; jax keeps listeners for
-    the process's life, so one listener is registered and switched on and off)."""
+class _CompileRecorder:
+    """Names of the XLA compilations while ``recording`` (JAX's monitoring events; jax keeps
+    listeners for the process's life, so one listener is registered and switched on and
+    off)."""
 
     def __init__(self):
-        self.counting = False
-        self.compiles = 0
+        self.recording = False
+        self.names = []
         import jax.monitoring
 
         jax.monitoring.register_event_duration_secs_listener(self._listen)
 
     def _listen(self, event, duration, **kwargs):
-        if self.counting and event == "/jax/core/compile/backend_compile_duration":
-            self.compiles += 1
+        if self.recording and event == "/jax/core/compile/backend_compile_duration":
+            self.names.append(kwargs.get("fun_name", "?"))
 
 
-_COUNTER = None
+_RECORDER = None
 
 
-def count_compilations(fn):
-    """The number of XLA compilations that calling ``fn()`` performs (and its result)."""
-    global _COUNTER
-    if _COUNTER is None:
-        _COUNTER = _CompileCounter()
-    before = _COUNTER.compiles
-    _COUNTER.counting = True
+def compilations(fn):
+    """The names of the XLA compilations that calling ``fn()`` performs (``jit(name)``), and
+    its result."""
+    global _RECORDER
+    if _RECORDER is None:
+        _RECORDER = _CompileRecorder()
+    start = len(_RECORDER.names)
+    _RECORDER.recording = True
     try:
         out = fn()
     finally:
-        _COUNTER.counting = False
-    return _COUNTER.compiles - before, out
+        _RECORDER.recording = False
+    return _RECORDER.names[start:], out

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import count_compilations
+from helpers import compilations
 
 import granfric as gf
 
@@ -165,9 +165,26 @@ def test_every_tolerance_shares_one_compiled_cycle_solver():
     params, app = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
     periods = [float(gf.stick_slip_cycle(params, app, rtol=1e-6, atol=1e-8).period)]
     for rtol in (1e-7, 1e-9):
-        n, cycle = count_compilations(
+        names, cycle = compilations(
             lambda r=rtol: gf.stick_slip_cycle(params, app, rtol=r, atol=1e-2 * r)
         )
-        assert n == 0, rtol
+        assert "jit(_cycle_si)" not in names, rtol
         periods.append(float(cycle.period))
     assert len(set(periods)) == 3  # the tolerance does reach the solver
+
+
+@pytest.mark.parametrize("simulate", [gf.simulate_exact, gf.simulate_smooth])
+def test_time_grids_of_similar_length_share_one_compiled_trajectory(simulate):
+    """Grids of 17 to 32 times are padded to one length: a second grid compiles nothing,
+    and the padding does not change the values at the requested times."""
+    params, app = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
+    ts = np.linspace(0.5, 4.0, 30)
+    solver = {gf.simulate_exact: "jit(_trajectory)", gf.simulate_smooth: "jit(_simulate)"}
+    first = simulate(params, app, ts[:20])
+    names, second = compilations(lambda: simulate(params, app, ts))
+    assert solver[simulate] not in names, names  # (small array ops may compile)
+    assert second.x.shape == (30,) and first.x.shape == (20,)
+    np.testing.assert_array_equal(np.asarray(second.t), ts)
+    for name in ("x", "v", "dx", "F"):
+        a, b = np.asarray(getattr(first, name)), np.asarray(getattr(second, name))[:20]
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15, err_msg=name)

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import assert_close_pairs, count_compilations
+from helpers import assert_close_pairs, compilations
 from reference import reference_trajectory
 
 import granfric as gf
@@ -113,7 +113,7 @@ def test_every_smoothing_scale_and_tolerance_shares_one_compiled_solver():
     app = CASES["fig2"]
     periods = [float(gf.smooth_cycle(P, app, smoothing=1e-2, t_end=9.0).period)]
     for kwargs in (dict(smoothing=2e-3), dict(smoothing=5e-4), dict(rtol=1e-7, atol=1e-9)):
-        n, c = count_compilations(lambda kw=kwargs: gf.smooth_cycle(P, app, t_end=9.0, **kw))
-        assert n == 0, kwargs
+        names, c = compilations(lambda kw=kwargs: gf.smooth_cycle(P, app, t_end=9.0, **kw))
+        assert "jit(_smooth_cycle)" not in names, (kwargs, names)
         periods.append(float(c.period))
     assert len(set(periods)) == 4  # each setting does reach the solver
