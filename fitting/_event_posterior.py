@@ -261,7 +261,7 @@ class _EventTarget:
         Jm = Jfull[problem.mask]
         H[: self.nt, : self.nt] = Jm.T @ Jm / s0**2
         H[-1, -1] = 2.0 * self.n_real
-        H -= np.asarray(jax.hessian(log_prior)(jnp.asarray(center)))
+        H -= np.asarray(jax.jit(jax.hessian(log_prior))(jnp.asarray(center)))
         H = 0.5 * (H + H.T)
         evals, evecs = np.linalg.eigh(H)
         floor = 1e-8 * evals.max()

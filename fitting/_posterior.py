@@ -655,7 +655,9 @@ def _run_chains(
     key = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.split(key)
     z0 = 0.5 * jax.random.normal(k_init, (chains, D))
-    states = jax.vmap(lambda x: blackjax.nuts.init(x, logdensity))(z0)
+    # One compiled program (an eager vmap would run the log density op by op, compiling
+    # each operation and the model once more on its own).
+    states = jax.jit(jax.vmap(lambda x: blackjax.nuts.init(x, logdensity)))(z0)
     da0 = jax.vmap(da_init)(jnp.ones(chains))
     mm0 = jax.vmap(lambda _: mm_init(D))(jnp.arange(chains))
     carry0 = (states, da0, mm0, jnp.ones(chains), jnp.ones((chains, D)))

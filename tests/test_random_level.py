@@ -4,7 +4,7 @@ Truth: recordings from the independent generator (tests/recordings.py, scipy onl
 F0_i ~ Normal(F0, F0_sd) drawn per event. Checks: the event fit with ``random_F0`` recovers
 α, b and every F0_i and F1_i, and reports the levels' spread; one shared F0 cannot follow
 such a recording (its residuals are many times the noise); the posterior's intervals hold
-the truth, including the levels' mean and spread.
+the levels' and thresholds' mean and spread, and its α and b agree with the fit.
 """
 
 from __future__ import annotations
@@ -97,9 +97,20 @@ def test_posterior_intervals_hold_the_truth(recording, fits):
     assert set(s["mean"]) == {"alpha", "b", "F1", "F1_sd", "F0", "F0_sd", "noise_scale"}
     assert s["divergences"] == 0, messages
     for name in ("alpha", "b", "F1", "F1_sd", "F0", "F0_sd"):
+        assert s["rhat"][name] < 1.05, (name, s["rhat"][name])
+    for name in ("F1", "F1_sd", "F0", "F0_sd"):
         lo, hi = s["hdi_95"][name]
         assert lo < TRUE[name] < hi, (name, lo, hi)
-        assert s["rhat"][name] < 1.05, (name, s["rhat"][name])
+    # This recording's least-squares b is 2.2 standard errors from the truth (the fit's test
+    # above): a property of the data, so a correct posterior puts the truth outside its 95 %
+    # HDI about as often as inside. What must hold instead: α and b agree with the fit
+    # (centre and spread) and hold the truth within 3 posterior sd. Measured: means 0.09 and
+    # 0.05 standard errors from the fit's, sd / stderr 1.03 and 0.96, b's truth 2.3 sd away.
+    for name in ("alpha", "b"):
+        mean, sd = s["mean"][name], s["sd"][name]
+        assert abs(mean - TRUE[name]) < 3 * sd, (name, mean, sd)
+        assert abs(mean - fit.params[name]) < 0.5 * fit.stderr[name], (name, mean)
+        assert 0.75 < sd / fit.stderr[name] < 1.33, (name, sd / fit.stderr[name])
     assert 0.8 < s["mean"]["noise_scale"] < 1.25
     F0_i = np.asarray(post.idata.posterior["F0_i"]).reshape(-1, 8).mean(0)
     assert np.max(np.abs(F0_i - rec["F0"])) < 5e-3  # see the fit's test: a common shift
