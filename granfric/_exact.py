@@ -47,7 +47,13 @@ from ._dimensionless import (
     velocity_scale,
 )
 from ._friction import avrami_exponent_term
-from ._params import Apparatus, FrictionParams, _check_field, in_graph_valid
+from ._params import (
+    Apparatus,
+    FrictionParams,
+    _as_option_array,
+    _check_field,
+    in_graph_valid,
+)
 from ._results import (
     INVALID_INPUT,
     OK,
@@ -210,8 +216,8 @@ class SolverOptions(eqx.Module):
     static: every tolerance shares one compiled program."""
 
     solver: diffrax.AbstractSolver = diffrax.Dopri5()
-    rtol: jax.Array = eqx.field(default=1e-10, converter=jnp.asarray)
-    atol: jax.Array = eqx.field(default=1e-12, converter=jnp.asarray)
+    rtol: jax.Array = eqx.field(default=1e-10, converter=_as_option_array)
+    atol: jax.Array = eqx.field(default=1e-12, converter=_as_option_array)
     max_steps: int = eqx.field(static=True, default=4096)
     max_segments: int = eqx.field(static=True, default=24)
     adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint()
@@ -576,6 +582,9 @@ def _bucketed(ts):
 
 
 def _unpadded(trajectory, n):
+    """The trajectory at the first ``n`` save times (a no-op when nothing was padded)."""
+    if trajectory.t.shape[-1] == n:
+        return trajectory
     return jax.tree.map(lambda x: x[..., :n], trajectory)
 
 

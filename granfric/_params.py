@@ -23,6 +23,15 @@ def _as_float_array(x):
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
+def _as_option_array(x):
+    """A numerical setting (tolerance, smoothing scale) as an array, so that
+    ``eqx.filter_jit`` traces it instead of compiling once per value. A Python number
+    becomes a numpy scalar, not a device array: options are made on every solver call,
+    and a device transfer there and back (for the check) costs tens of microseconds; JAX
+    arrays and tracers are kept as they are."""
+    return x if isinstance(x, jax.Array) else np.asarray(x, dtype=float)
+
+
 def _check_field(cls_name: str, name: str, value, unit: str, rule: str) -> None:
     """Raise ValueError naming the field, its value and unit if a concrete value is invalid
     (``cls_name`` empty: the value is a function's keyword argument, named alone).

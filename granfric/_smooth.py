@@ -58,7 +58,7 @@ from ._dimensionless import (
 )
 from ._exact import _bucketed, _sanitise, _unpadded
 from ._friction import avrami_exponent_term
-from ._params import Apparatus, FrictionParams, _check_field
+from ._params import Apparatus, FrictionParams, _as_option_array, _check_field
 from ._results import (
     INVALID_INPUT,
     OK,
@@ -131,11 +131,11 @@ class SmoothOptions(eqx.Module):
     # Arrays, not Python floats: ``eqx.filter_jit`` would treat a float as static and
     # compile the solver again for every smoothing scale or tolerance (a convergence study,
     # a fit with another ε); as arrays, they all share one compiled program.
-    smoothing: jax.Array = eqx.field(converter=jnp.asarray)
-    relaxation: jax.Array = eqx.field(converter=jnp.asarray)
+    smoothing: jax.Array = eqx.field(converter=_as_option_array)
+    relaxation: jax.Array = eqx.field(converter=_as_option_array)
     solver: diffrax.AbstractSolver
-    rtol: jax.Array = eqx.field(converter=jnp.asarray)
-    atol: jax.Array = eqx.field(converter=jnp.asarray)
+    rtol: jax.Array = eqx.field(converter=_as_option_array)
+    atol: jax.Array = eqx.field(converter=_as_option_array)
     max_steps: int = eqx.field(static=True)
     adjoint: diffrax.AbstractAdjoint
 
