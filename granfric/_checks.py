@@ -7,8 +7,8 @@ cache (``_cache.py``), and under ``jax.vmap`` one failing point raises for the w
 granfric's solvers run with ``throw=False`` and report failures in their ``status`` codes
 or as NaN; inside :func:`status_reported_checks` the guards are traced switched off
 (``on_error="off"``). The guards this concerns, found by listing the host callbacks of the
-compiled cycle, trajectory, sweep and fit functions (tests/test_cache.py checks there are
-none), and why nothing is lost:
+compiled cycle, trajectory, critical-velocity, sweep and fit functions (tests/test_cache.py
+checks there are none), and why nothing is lost:
 
 - diffrax's checks that ``SaveAt(ts=...)`` is sorted and inside [t0, t1], in
   :func:`simulate_exact` and :func:`simulate_smooth`. Both sort their save times and

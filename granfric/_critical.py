@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
+from ._checks import status_reported_checks
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
 from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, _acceleration, _slip_field
 from ._params import Apparatus, FrictionParams, in_graph_valid
@@ -153,4 +154,5 @@ def critical_velocity(
     Apparatus(k=k, M=M, V=1.0, g=g)  # a concrete invalid k, M or g: ValueError naming it
     # As arrays the tolerances are traced, not static: every tolerance shares one program.
     tolerances = SolverOptions(rtol=rtol, atol=atol)  # a bad tolerance: ValueError naming it
-    return _critical(params, k, M, g, tolerances.rtol, tolerances.atol, iterations)
+    with status_reported_checks():  # a failed solve gives NaN, as documented
+        return _critical(params, k, M, g, tolerances.rtol, tolerances.atol, iterations)

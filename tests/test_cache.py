@@ -130,6 +130,17 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
     )
     ts = jnp.linspace(0.0, 30.0, 16)
 
+    # First: solvers share inner compiled functions (optimistix's, lineax's), and one traced
+    # with the checks switched off would hide a callback of the program traced after it.
+    def critical(log_alpha):  # V_c and its reverse-mode derivative, as the tests take them
+        p = gf.FrictionParams(
+            alpha=jnp.exp(log_alpha), b=params.b, F0=params.F0, F1=params.F1, n=params.n
+        )
+        return gf.critical_velocity(p, 1077.0, 0.0109)
+
+    text = _lowered_text(jax.value_and_grad(critical), jnp.log(params.alpha))
+    assert "callback" not in text
+
     def model(log_alpha):
         p = gf.FrictionParams(
             alpha=jnp.exp(log_alpha), b=params.b, F0=params.F0, F1=params.F1, n=params.n
@@ -144,6 +155,7 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
     assert "callback" not in text
     text = _lowered_text(model, jnp.log(params.alpha))
     assert "callback" not in text
+
     n = len(jax.devices())
     batch = jax.tree.map(lambda x: jnp.full(2 * n, x), (params, gf.Apparatus.paper_fig2()))
     text = _sweep._sharded_cycle(1e-7, 1e-9, n).lower(*batch).as_text()
