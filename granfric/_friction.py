@@ -9,10 +9,15 @@ from ._params import Apparatus, FrictionParams
 
 
 def avrami_exponent_term(tau, alpha, n):
-    """(α τ)^n for τ >= 0 (0 for τ <= 0), written so its derivatives stay finite at τ = 0."""
+    """(α τ)^n for τ >= 0 (0 for τ <= 0), written so its derivatives stay finite at τ = 0.
+
+    Computed as exp(n log(α τ)), within a few ulp of the power: XLA:CPU turns a float64
+    power with an array exponent into one scalar libm ``pow`` call per element, and this term
+    is evaluated at every solver stage, so ``x ** n`` cost a sweep about 15 % of its time.
+    """
     positive = tau > 0
     tau_safe = jnp.where(positive, tau, 1.0)
-    return jnp.where(positive, (alpha * tau_safe) ** n, 0.0)
+    return jnp.where(positive, jnp.exp(n * jnp.log(alpha * tau_safe)), 0.0)
 
 
 def fluidization(tau, alpha, n=2.0) -> jax.Array:

@@ -141,6 +141,25 @@ def test_fluidization_is_avrami():
     assert np.isfinite(float(grads))
 
 
+@pytest.mark.parametrize("n", [1.0, 1.5, 2.0, 3.0])
+def test_fluidization_exponent_term_is_the_power_with_its_derivatives(n):
+    """(α τ)^n and its derivatives in τ, α and n against the closed forms (numpy's power)."""
+    from granfric._friction import avrami_exponent_term
+
+    alpha = 146.99
+    tau = np.array([1e-6, 1e-4, 1 / alpha, 0.01, 0.04])
+    x = alpha * tau
+    np.testing.assert_allclose(
+        np.asarray(avrami_exponent_term(jnp.asarray(tau), alpha, n)), x**n, rtol=1e-14, atol=0
+    )
+    d_tau, d_alpha, d_n = jax.vmap(
+        jax.grad(avrami_exponent_term, argnums=(0, 1, 2)), in_axes=(0, None, None)
+    )(jnp.asarray(tau), alpha, n)
+    np.testing.assert_allclose(np.asarray(d_tau), n * alpha * x ** (n - 1), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(d_alpha), n * tau * x ** (n - 1), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(d_n), np.log(x) * x**n, rtol=1e-14, atol=0)
+
+
 def test_parameters_pass_through_vmap_and_grad():
     two = jnp.ones(2)
     ps = gf.FrictionParams(
