@@ -18,7 +18,7 @@ from ._critical import critical_velocity
 from ._io import OutputExistsError, atomic_write_files
 from ._params import Apparatus, FrictionParams
 from ._results import REGIMES
-from ._sweep import sweep
+from ._sweep import DEFAULT_CHUNK_SIZE, sweep
 
 #: Colours of the regimes (``REGIMES`` order), then of points whose status is not ok.
 REGIME_COLOURS = ("#3b6fb6", "#f2a93b", "#d9d9d9")
@@ -60,7 +60,7 @@ def plot_phase_diagram(
     V_values,
     *,
     g: float = 9.81,
-    chunk_size: int = 16384,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
     progress: bool = False,
 ):
     """Regime of the limit cycle over drive speed V and spring constant k, with V_c(k).
@@ -133,7 +133,7 @@ def plot_transition_curves(
     V_values,
     *,
     g: float = 9.81,
-    chunk_size: int = 16384,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
     progress: bool = False,
 ):
     """The paper's Fig 6: (a) amplitude of δx and (b) period of stick-slip against V.

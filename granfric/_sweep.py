@@ -2,22 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._exact import stick_slip_cycle
+from . import _cache, _exported
+from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, stick_slip_cycle
 from ._params import Apparatus, FrictionParams
 from ._progress import progress_bar
 from ._results import OBSERVABLES, Cycle
 
+#: Default points per compiled call. A vmapped solver loop runs until its slowest lane is
+#: done, so a chunk of neighbouring (sorted) points wastes less than a wide one: 4096 gave
+#: 115-124k cycles/s on 2 cores where 16384 gave 95k (benchmarks/bench_sweep.py).
+DEFAULT_CHUNK_SIZE = 4096
+
 _FIELDS = (*OBSERVABLES, "regime_code", "status")
+_CYCLE_FIELDS = tuple(f.name for f in dataclasses.fields(Cycle))
 
 
 def _broadcast(params: FrictionParams, apparatus: Apparatus):
@@ -36,32 +43,59 @@ def _mesh():
     return Mesh(devices, ("batch",))
 
 
-@eqx.filter_jit
-def _batched_cycle(params, apparatus, rtol, atol):
-    return jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))(params, apparatus)
-
-
 @functools.lru_cache(maxsize=8)
-def _sharded_cycle(rtol, atol, n_devices):
-    """vmap of the cycle solver under ``shard_map``: each device loops over its own shard.
+def _compiled_cycle(rtol, atol, n_devices):
+    """The batched cycle solver at fixed tolerances, jitted: one chunk of points in, a Cycle
+    out; over several devices, a ``shard_map`` in which each device loops over its own shard.
 
     With a plain sharded jit, every step of the batched solver loops ends in a
     cross-device reduction ("is any lane still running?"), so the devices step in
     lockstep; under shard_map each shard's loops stop when its own lanes are done.
     """
-    mesh = _mesh()
+    batched = jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))
+    if n_devices == 1:
+        return jax.jit(batched)
     spec = PartitionSpec("batch")
-    fn = jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))
     return jax.jit(
-        jax.shard_map(fn, mesh=mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False)
+        jax.shard_map(batched, mesh=_mesh(), in_specs=(spec, spec), out_specs=spec, check_vma=False)
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _stored_cycle(rtol, atol, n_devices, chunk, cache_dir):
+    """:func:`_compiled_cycle` for chunks of ``chunk`` points, kept on disk (``jax.export``).
+
+    Tracing the cycle solver takes about two seconds, which a warm process would otherwise
+    spend before the compilation cache can even be consulted; the exported program is read
+    back instead (``granfric._exported``), and the executable comes from the compilation
+    cache. ``cache_dir`` keys this in-process cache only, so a new cache directory is used.
+    """
+    del cache_dir
+    sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if n_devices > 1 else None
+    # jax.export serializes trees of tuples, not granfric's classes: the program takes and
+    # returns the leaves, and the classes are rebuilt around them here.
+    in_tree = jax.tree.structure((_SAFE_PARAMS, _SAFE_APPARATUS))
+    out_tree = jax.tree.structure(Cycle(**dict.fromkeys(_CYCLE_FIELDS, 0)))
+
+    def on_leaves(*leaves):
+        solve = _compiled_cycle(rtol, atol, n_devices)
+        return tuple(jax.tree.leaves(solve(*jax.tree.unflatten(in_tree, leaves))))
+
+    example = [jax.ShapeDtypeStruct((chunk,), jnp.float64, sharding=sharding)] * in_tree.num_leaves
+    key = f"sweep rtol={rtol!r} atol={atol!r} devices={n_devices} chunk={chunk}"
+    program = _exported.exported_jit(on_leaves, example, key, "sweep")
+
+    def call(params, apparatus):
+        return jax.tree.unflatten(out_tree, program(*jax.tree.leaves((params, apparatus))))
+
+    return call
 
 
 def sweep(
     params: FrictionParams,
     apparatus: Apparatus,
     *,
-    chunk_size: int = 16384,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
     rtol: float = 1e-7,
     atol: float = 1e-9,
     shard: bool = True,
@@ -90,9 +124,11 @@ def sweep(
     Args:
         params, apparatus: the batch (any broadcast-compatible shapes).
         chunk_size: points per compiled call (rounded up to a multiple of the device count).
-            Throughput is flat from 4096 to 16384; on XLA:CPU with several host devices,
-            chunks of 65536 and more have been seen to hang in the cross-device reduction
-            that every batched solver step performs, so stay at or below the default.
+            The points are sorted by dimensionless drive speed first, and a chunk costs as
+            much as its slowest point in every solver loop, so smaller chunks of similar
+            points waste less; below about 2048 the per-call overhead shows. On XLA:CPU with
+            several host devices, chunks of 65536 and more have been seen to hang in a
+            cross-device reduction, so stay well below that.
         rtol, atol: solver tolerances (dimensionless), as in :func:`stick_slip_cycle`. The
             sweep default (1e-7) is looser than a single call's (1e-8): observables are
             still accurate to ~1e-7 relative and large sweeps run twice as fast.
@@ -122,6 +158,17 @@ def sweep(
         for name in _FIELDS
     }
     bar = progress_bar(n, "sweep", enabled=progress and jax.process_index() == 0, unit="point")
+
+    def collect(start, stop, result):
+        if multi_process and sharding is not None:  # every process gets the whole chunk
+            result = multihost_utils.process_allgather(result, tiled=True)
+        for name in _FIELDS:
+            out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
+        bar.update(stop - start)
+
+    # JAX dispatches asynchronously: the next chunk is queued before the previous one's
+    # results are read back, so the devices do not wait for Python between chunks.
+    pending = None
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
 
@@ -137,15 +184,17 @@ def sweep(
 
         p_chunk = jax.tree.map(take, flat_params)
         a_chunk = jax.tree.map(take, flat_apparatus)
-        if sharding is None:
-            result = _batched_cycle(p_chunk, a_chunk, rtol, atol)
+        n_used = 1 if sharding is None else n_dev
+        cache_dir = _cache.active_cache_dir()
+        if multi_process or cache_dir is None:
+            result = _compiled_cycle(rtol, atol, n_used)(p_chunk, a_chunk)
         else:
-            result = _sharded_cycle(rtol, atol, n_dev)(p_chunk, a_chunk)
-        if multi_process and sharding is not None:  # every process gets the whole chunk
-            result = multihost_utils.process_allgather(result, tiled=True)
-        for name in _FIELDS:
-            out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
-        bar.update(stop - start)
+            result = _stored_cycle(rtol, atol, n_used, chunk, cache_dir)(p_chunk, a_chunk)
+        if pending is not None:
+            collect(*pending)
+        pending = (start, stop, result)
+    if pending is not None:
+        collect(*pending)
     bar.close()
     unsorted = {}
     for name in _FIELDS:

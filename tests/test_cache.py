@@ -158,7 +158,7 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
 
     n = len(jax.devices())
     batch = jax.tree.map(lambda x: jnp.full(2 * n, x), (params, gf.Apparatus.paper_fig2()))
-    text = _sweep._sharded_cycle(1e-7, 1e-9, n).lower(*batch).as_text()
+    text = _sweep._compiled_cycle(1e-7, 1e-9, n).lower(*batch).as_text()
     assert "callback" not in text
 
 

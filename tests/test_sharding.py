@@ -1,4 +1,5 @@
-"""gf.sweep sharded over 4 XLA host devices gives the unsharded results."""
+"""gf.sweep sharded over 4 XLA host devices gives the unsharded results; with the
+compilation cache on, a later process runs the stored program without tracing the solver."""
 
 import os
 import subprocess
@@ -18,6 +19,14 @@ _SCRIPT = textwrap.dedent(
     import numpy as np
     import granfric as gf
     assert len(jax.devices()) == 4, jax.devices()
+    gf.enable_compilation_cache(sys.argv[3])
+    if sys.argv[4] == "warm":  # the solver must come from the stored program: no trace
+        import granfric._sweep as sweep_module
+
+        def traced(*args, **kwargs):
+            raise AssertionError("the sweep traced its solver although a program is stored")
+
+        sweep_module.stick_slip_cycle = traced
     k = np.array([134.7, 1077.0])[:, None]
     V = np.geomspace(1e-6, 2e-2, 100)[None, :]
     c = gf.sweep(gf.FrictionParams.paper(), gf.Apparatus(k=k, M=0.0109, V=V),
@@ -27,16 +36,21 @@ _SCRIPT = textwrap.dedent(
 )
 
 
-def test_sharded_sweep_equals_unsharded(tmp_path):
-    out = tmp_path / "sharded.npz"
+def test_sharded_sweep_equals_unsharded_and_a_warm_process_does_not_trace(tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4")
-    subprocess.run(
-        [sys.executable, "-c", _SCRIPT, str(out), str(CHUNK)],
-        env=env,
-        check=True,
-        timeout=300,
-        capture_output=True,
-    )
+    cache = tmp_path / "cache"
+    for run in ("cold", "warm"):
+        subprocess.run(
+            [sys.executable, "-c", _SCRIPT, str(tmp_path / f"{run}.npz"), str(CHUNK), cache, run],
+            env=env,
+            check=True,
+            timeout=300,
+            capture_output=True,
+        )
+    (entry,) = [p.name for p in (cache / "exported").iterdir() if p.name.startswith("sweep-")]
+    cold, warm = np.load(tmp_path / "cold.npz"), np.load(tmp_path / "warm.npz")
+    for name in cold.files:
+        np.testing.assert_array_equal(warm[name], cold[name], err_msg=name)
     k = np.array([134.7, 1077.0])[:, None]
     V = np.geomspace(1e-6, 2e-2, 100)[None, :]
     here = gf.sweep(
@@ -46,7 +60,7 @@ def test_sharded_sweep_equals_unsharded(tmp_path):
         shard=False,
         progress=False,
     )
-    sharded = np.load(out)
+    sharded = cold
     assert set(np.unique(here.regime_code)) == {0, 1, 2}
     for name in here.__dataclass_fields__:
         np.testing.assert_allclose(

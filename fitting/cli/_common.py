@@ -92,7 +92,12 @@ def add_grid_V(parser, *, n_default=None) -> None:
 
 def add_run_flags(parser) -> None:
     parser.add_argument("--force", action="store_true", help="overwrite --out if it exists")
-    parser.add_argument("--chunk-size", type=int, default=16384, help="points per compiled call")
+    parser.add_argument(
+        "--chunk-size",
+        type=int,
+        default=4096,  # granfric.sweep's default (not imported: jax is not loaded for --help)
+        help="points per compiled call",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
