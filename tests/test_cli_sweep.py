@@ -62,10 +62,20 @@ def test_csv_columns_rows_and_empty_cells(tmp_path, capsys):
         progress=False,
     )
     assert [r["regime"] for r in rows[7:]] == list(c.regime)
-    for r, period in zip(rows[7:], c.period, strict=True):
-        assert (r["period"] == "") == bool(np.isnan(period))
-        if r["period"]:
-            assert float(r["period"]) == period
+    for name in ("period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration"):
+        for r, value in zip(rows[7:], np.asarray(getattr(c, name)), strict=True):
+            assert (r[name] == "") == bool(np.isnan(value)), name
+            if r[name]:
+                assert float(r[name]) == value, name
+
+
+def test_default_chunk_size_is_the_library_default():
+    import inspect
+
+    from fitting.cli import build_parser
+
+    args = build_parser().parse_args([*SWEEP[:-3], "--out", "x.csv"])
+    assert args.chunk_size == inspect.signature(gf.sweep).parameters["chunk_size"].default
 
 
 def test_npz_has_an_array_per_column(tmp_path, capsys):

@@ -66,10 +66,21 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def _format_column(values: np.ndarray) -> np.ndarray:
-    """Shortest round-trip text of each float; NaN (no such value) → empty cell."""
-    text = np.asarray(values, dtype=float).astype(str)  # numpy's shortest round-trip repr
-    text[~np.isfinite(values)] = ""
+def _format_column(values: np.ndarray) -> list[bytes]:
+    """Shortest round-trip text of each float (``orjson``'s Ryu, e.g. ``0.00001``, ``1e+16``);
+    NaN (no such value) → empty cell.
+
+    Python's ``repr`` (or numpy's ``astype(str)``) costs about 0.4-1 µs a value, which made
+    writing a 200,000-point table take longer than computing it; orjson formats a whole
+    column in C at about 0.1 µs a value."""
+    import orjson
+
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
+    if len(text) != values.size:  # an empty column dumps as "[]"
+        text = [b""] * values.size
+    for i in np.flatnonzero(~np.isfinite(values)).tolist():
+        text[i] = b""
     return text
 
 
@@ -105,10 +116,13 @@ def _csv_bytes(table) -> bytes:
     columns = []
     for name in SWEEP_COLUMNS:
         values = table[name]
-        columns.append(values if values.dtype.kind in "US" else _format_column(values))
-    lines = [",".join(SWEEP_COLUMNS)]
-    lines.extend(",".join(row) for row in zip(*columns, strict=True))
-    return ("\n".join(lines) + "\n").encode("utf-8")
+        if values.dtype.kind in "US":
+            columns.append([text.encode("utf-8") for text in values.tolist()])
+        else:
+            columns.append(_format_column(values))
+    lines = [",".join(SWEEP_COLUMNS).encode("utf-8")]
+    lines.extend(b",".join(row) for row in zip(*columns, strict=True))
+    return b"\n".join(lines) + b"\n"
 
 
 def _npz_bytes(table) -> bytes:
