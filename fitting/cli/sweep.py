@@ -40,6 +40,7 @@ SWEEP_COLUMNS = (
     "dx_steady",
 )
 
+
 def k_list(text: str) -> list[float]:
     """argparse type: comma-separated spring constants."""
     return [finite_float(part) for part in text.split(",") if part.strip()] or [finite_float(text)]
@@ -70,16 +71,16 @@ def _format_column(values: np.ndarray) -> list[bytes]:
     """Shortest round-trip text of each float (``orjson``'s Ryu, e.g. ``0.00001``, ``1e+16``);
     NaN (no such value) → empty cell.
 
-    Python's ``repr`` (or numpy's ``astype(str)``) costs about 0.4-1 µs a value, which made
-    writing a 200,000-point table take longer than computing it; orjson formats a whole
+    Python's ``repr`` (or numpy's ``astype(str)``) costs 0.4-1 µs a value, which made
+    writing a 200,000-row table take longer than computing it; orjson formats a whole
     column in C at about 0.1 µs a value."""
     import orjson
 
     values = np.ascontiguousarray(values, dtype=np.float64)
+    if values.size == 0:
+        return []
     text = orjson.dumps(values, option=orjson.OPT_SERIALIZE_NUMPY)[1:-1].split(b",")
-    if len(text) != values.size:  # an empty column dumps as "[]"
-        text = [b""] * values.size
-    for i in np.flatnonzero(~np.isfinite(values)).tolist():
+    for i in np.flatnonzero(~np.isfinite(values)).tolist():  # orjson writes them as null
         text[i] = b""
     return text
 
@@ -113,15 +114,18 @@ def sweep_table(params, k, M, V, g, *, chunk_size, progress) -> dict[str, np.nda
 
 
 def _csv_bytes(table) -> bytes:
+    """The table as CSV: header, then one line per point, columns in SWEEP_COLUMNS order."""
     columns = []
     for name in SWEEP_COLUMNS:
         values = table[name]
         if values.dtype.kind in "US":
-            columns.append([text.encode("utf-8") for text in values.tolist()])
+            encoded = {}  # a few distinct names (regimes, statuses): encode each once
+            texts = values.tolist()
+            columns.append([encoded.get(v) or encoded.setdefault(v, v.encode()) for v in texts])
         else:
             columns.append(_format_column(values))
     lines = [",".join(SWEEP_COLUMNS).encode("utf-8")]
-    lines.extend(b",".join(row) for row in zip(*columns, strict=True))
+    lines.extend(map(b",".join, zip(*columns, strict=True)))
     return b"\n".join(lines) + b"\n"
 
 
