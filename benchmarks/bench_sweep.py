@@ -82,10 +82,13 @@ def _cli_run(out: Path, n_V: int, cache: Path):
     return wall
 
 
-def bench_cli(tmp: Path, n_V: int = 100_000, n_scipy: int = 100):
+def bench_cli(tmp: Path, n_V: int = 100_000, n_scipy: int = 100, n_warm: int = 3):
     out = tmp / "sweep.csv"
     n = len(K) * n_V
-    walls = {name: _cli_run(out, n_V, tmp / "cache") for name in ("cold", "warm")}
+    cold = _cli_run(out, n_V, tmp / "cache")  # the first run fills the empty cache
+    warm = [_cli_run(out, n_V, tmp / "cache") for _ in range(n_warm)]
+    print(f"warm runs: {', '.join(f'{w:.2f} s' for w in warm)}")
+    walls = {"cold": cold, "warm": float(np.median(warm))}
 
     from reference import reference_cycle
 
@@ -107,9 +110,10 @@ def bench_cli(tmp: Path, n_V: int = 100_000, n_scipy: int = 100):
     )
     for name, goal in (("cold", 50), ("warm", 100)):
         wall = walls[name]
+        what = "empty cache" if name == "cold" else f"warm cache, median of {n_warm}"
         report(
-            f"(a) granfric sweep, {n:,} points, whole process, {name} cache",
-            f"{wall:.1f} s ({n / wall:,.0f}/s)",
+            f"(a) granfric sweep, {n:,} points, whole process, {what}",
+            f"{wall:.2f} s ({n / wall:,.0f}/s)",
         )
         ratio = scipy_total / wall
         report(
@@ -132,16 +136,22 @@ def bench_throughput(n_V: int = 2**15):
     n = 2 * V.size
     for shard in (True, False):
         gf.sweep(params, app, shard=shard, progress=False)  # compile
-        t = time.perf_counter()
-        c = gf.sweep(params, app, shard=shard, progress=False)
-        dt = time.perf_counter() - t
+        walls = []
+        for _ in range(3):
+            t = time.perf_counter()
+            c = gf.sweep(params, app, shard=shard, progress=False)
+            walls.append(time.perf_counter() - t)
+        dt = float(np.median(walls))
         rate = n / dt
         counts = np.bincount(np.asarray(c.regime_code).ravel(), minlength=3)
+        devices = f"{n_dev if shard else 1} device(s)"
         report(
-            f"(b) gf.sweep throughput, shard={shard} ({n_dev if shard else 1} device(s))",
-            f"{rate:,.0f} cycles/s ({n} points, regimes {counts.tolist()}, {dt:.1f} s)",
-            ">= 100,000/s (goal)",
-            rate >= 100_000,
+            f"(b) gf.sweep throughput, shard={shard} ({devices})",
+            f"{rate:,.0f} cycles/s ({n} points, regimes {counts.tolist()}, "
+            f"median of 3: {dt:.2f} s)",
+            # The requirement is for the 2 cores; one device is shown for comparison.
+            ">= 100,000/s on 2 cores" if shard else "",
+            rate >= 100_000 if shard else None,
         )
 
 
