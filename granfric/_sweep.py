@@ -13,7 +13,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _cache, _exported
-from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, stick_slip_cycle
+from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, stick_slip_cycle
 from ._params import Apparatus, FrictionParams
 from ._progress import progress_bar
 from ._results import OBSERVABLES, Cycle
@@ -109,7 +109,10 @@ def sweep(
     :func:`stick_slip_cycle` in chunks of ``chunk_size`` (memory stays bounded whatever the
     batch size; the last chunk is padded so nothing recompiles), each chunk sharded over all
     JAX devices along the batch axis (``jax.sharding`` mesh, ``jax.shard_map``), so the same
-    call uses every device of a multi-device or multi-host setup.
+    call uses every device of a multi-device or multi-host setup. With the compilation cache
+    on (:func:`granfric.enable_compilation_cache`, as the command line has it), the chunk
+    program is also kept on disk (``jax.export``), so a later process neither traces nor
+    compiles it.
 
     Several processes (hosts): call ``jax.distributed.initialize`` in each before importing
     granfric, then make the same ``sweep`` call in every process. ``jax.devices()`` is then
@@ -139,6 +142,9 @@ def sweep(
     Returns:
         A :class:`Cycle` whose fields are numpy arrays of the broadcast shape.
     """
+    # Checked as a single solve's are; plain floats then key the compiled chunk programs.
+    checked = SolverOptions(rtol=rtol, atol=atol)
+    rtol, atol = float(checked.rtol), float(checked.atol)
     (flat_params, flat_apparatus), shape = _broadcast(params, apparatus)
     n = int(np.prod(shape, dtype=np.int64))
     # Points of similar dimensionless drive speed take similar solver paths; grouping them
