@@ -172,8 +172,9 @@ def sweep(
             out[name][start:stop] = np.asarray(getattr(result, name))[: stop - start]
         bar.update(stop - start)
 
-    # JAX dispatches asynchronously: the next chunk is queued before the previous one's
-    # results are read back, so the devices do not wait for Python between chunks.
+    # The next chunk is dispatched before the previous one's results are read back, so with
+    # asynchronous dispatch a device need not wait for Python between chunks (XLA:CPU runs
+    # most of a sharded call before returning, so on CPU this gains little).
     pending = None
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
