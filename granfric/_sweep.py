@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 
@@ -24,7 +23,6 @@ from ._results import OBSERVABLES, Cycle
 DEFAULT_CHUNK_SIZE = 4096
 
 _FIELDS = (*OBSERVABLES, "regime_code", "status")
-_CYCLE_FIELDS = tuple(f.name for f in dataclasses.fields(Cycle))
 
 
 def _broadcast(params: FrictionParams, apparatus: Apparatus):
@@ -75,7 +73,7 @@ def _stored_cycle(rtol, atol, n_devices, chunk, cache_dir):
     # jax.export serializes trees of tuples, not granfric's classes: the program takes and
     # returns the leaves, and the classes are rebuilt around them here.
     in_tree = jax.tree.structure((_SAFE_PARAMS, _SAFE_APPARATUS))
-    out_tree = jax.tree.structure(Cycle(**dict.fromkeys(_CYCLE_FIELDS, 0)))
+    out_tree = jax.tree.structure(Cycle(**dict.fromkeys(_FIELDS, 0)))
 
     def on_leaves(*leaves):
         solve = _compiled_cycle(rtol, atol, n_devices)
@@ -159,6 +157,11 @@ def sweep(
     chunk = max(n_dev, int(math.ceil(wanted / n_dev)) * n_dev)
     sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if shard and n_dev > 1 else None
     multi_process = jax.process_count() > 1
+    cache_dir = _cache.active_cache_dir()
+    if multi_process or cache_dir is None:
+        solve = _compiled_cycle(rtol, atol, n_dev)
+    else:
+        solve = _stored_cycle(rtol, atol, n_dev, chunk, cache_dir)
     out = {
         name: np.empty(n, dtype=np.int64 if name in ("regime_code", "status") else float)
         for name in _FIELDS
@@ -191,12 +194,7 @@ def sweep(
 
         p_chunk = jax.tree.map(take, flat_params)
         a_chunk = jax.tree.map(take, flat_apparatus)
-        n_used = 1 if sharding is None else n_dev
-        cache_dir = _cache.active_cache_dir()
-        if multi_process or cache_dir is None:
-            result = _compiled_cycle(rtol, atol, n_used)(p_chunk, a_chunk)
-        else:
-            result = _stored_cycle(rtol, atol, n_used, chunk, cache_dir)(p_chunk, a_chunk)
+        result = solve(p_chunk, a_chunk)
         if pending is not None:
             collect(*pending)
         pending = (start, stop, result)
