@@ -9,6 +9,7 @@ import textwrap
 import numpy as np
 
 import granfric as gf
+from granfric import _exported
 
 CHUNK = 7  # as in test_sweep (one compiled shape); small chunks keep XLA:CPU's all-reduce cheap
 
@@ -47,7 +48,8 @@ def test_sharded_sweep_equals_unsharded_and_a_warm_process_does_not_trace(tmp_pa
             timeout=300,
             capture_output=True,
         )
-    (entry,) = [p.name for p in (cache / "exported").iterdir() if p.name.startswith("sweep-")]
+    stored = [p.name for p in _exported.export_entries(cache) if p.name.startswith("sweep-")]
+    assert len(stored) == 1, stored
     cold, warm = np.load(tmp_path / "cold.npz"), np.load(tmp_path / "warm.npz")
     for name in cold.files:
         np.testing.assert_array_equal(warm[name], cold[name], err_msg=name)
@@ -60,9 +62,8 @@ def test_sharded_sweep_equals_unsharded_and_a_warm_process_does_not_trace(tmp_pa
         shard=False,
         progress=False,
     )
-    sharded = cold
     assert set(np.unique(here.regime_code)) == {0, 1, 2}
     for name in here.__dataclass_fields__:
         np.testing.assert_allclose(
-            sharded[name], np.asarray(getattr(here, name)), rtol=1e-12, atol=0, err_msg=name
+            cold[name], np.asarray(getattr(here, name)), rtol=1e-12, atol=0, err_msg=name
         )
