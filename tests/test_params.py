@@ -175,7 +175,7 @@ def test_parameters_pass_through_vmap_and_grad():
 def test_invalid_solver_tolerance_is_an_error_naming_it(field, value):
     app = gf.Apparatus.paper_fig2()
     params = gf.FrictionParams.paper()
-    for solve in (gf.stick_slip_cycle, gf.smooth_cycle):
+    for solve in (gf.stick_slip_cycle, gf.smooth_cycle, gf.sweep):
         with pytest.raises(ValueError, match=rf"{field} = {value!r} is invalid: expected a"):
             solve(params, app, **{field: value})
 

@@ -181,10 +181,3 @@ def test_memory_stays_bounded_in_a_large_sweep():
 def test_incompatible_shapes_are_refused(bad):
     with pytest.raises(ValueError):
         gf.sweep(P, gf.Apparatus(k=np.ones(3) * 100, M=M, V=np.ones(4) * 1e-4), progress=False)
-
-
-@pytest.mark.parametrize("field, value", [("rtol", 0.0), ("atol", -1e-9), ("rtol", float("nan"))])
-def test_invalid_tolerance_is_refused_by_name(field, value):
-    app = gf.Apparatus(k=134.7, M=M, V=np.array([1e-4, 2e-4]))
-    with pytest.raises(ValueError, match=rf"{field} = {value!r} is invalid: expected a finite"):
-        gf.sweep(P, app, progress=False, **{field: value})
