@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._checks import status_reported_checks
+from ._diffeqsolve import diffeqsolve
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
 from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, _acceleration, _slip_field
 from ._params import Apparatus, FrictionParams, in_graph_valid
@@ -38,7 +39,7 @@ def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096):
     ok = jnp.asarray(True)
     # First the velocity maximum (ẍ falls through 0), then the minimum (ẍ rises through 0).
     for sign in (1.0, -1.0):
-        sol = diffrax.diffeqsolve(
+        sol = diffeqsolve(
             term,
             diffrax.Dopri5(),
             t,

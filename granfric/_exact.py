@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._checks import status_reported_checks
+from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
     force_scale,
@@ -280,7 +281,7 @@ def _slip(d: Dimensionless, opts: SolverOptions):
 
         def run(carry):
             t1 = jnp.where(active, carry["t1"], carry["t0"])
-            sol = diffrax.diffeqsolve(
+            sol = diffeqsolve(
                 term,
                 opts.solver,
                 carry["t0"],
@@ -530,7 +531,7 @@ def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     order = jnp.argsort(tau)
     tau_sorted = tau[order]
     tau_end = jnp.maximum(tau_sorted[-1], 0.0)
-    sol = diffrax.diffeqsolve(
+    sol = diffeqsolve(
         diffrax.ODETerm(_slip_field),
         opts.solver,
         0.0,

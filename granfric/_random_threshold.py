@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import status_reported_checks
+from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
     time_scale,
@@ -317,7 +318,7 @@ def random_threshold_slips(
 def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions, velocity=False):
     """Dimensionless spring force s (and, with ``velocity``, the slip velocity) at sorted τ
     in [0, τ_end] along a slip from rest."""
-    sol = diffrax.diffeqsolve(
+    sol = diffeqsolve(
         diffrax.ODETerm(_slip_field),
         opts.solver,
         0.0,

@@ -49,6 +49,7 @@ import jax
 import jax.numpy as jnp
 
 from ._checks import status_reported_checks
+from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
     force_scale,
@@ -145,7 +146,7 @@ class SmoothOptions(eqx.Module):
 
 
 def _solve(d, sc, t_end, opts: SmoothOptions, saveat):
-    return diffrax.diffeqsolve(
+    return diffeqsolve(
         diffrax.ODETerm(_field),
         opts.solver,
         0.0,
