@@ -27,12 +27,3 @@ if not os.environ.get("GRANFRIC_CACHE_DIR"):
 import granfric  # noqa: E402
 
 granfric.enable_compilation_cache()
-
-
-def pytest_collection_modifyitems(config, items):
-    """Tests marked ``starts_first`` move to the front of the session. pytest-xdist hands
-    tests out in collection order, so a very long test collected late would run alone at
-    the end while the other workers are idle; started first, it runs beside the rest."""
-    first = [item for item in items if item.get_closest_marker("starts_first")]
-    if first:
-        items[:] = first + [item for item in items if item not in first]

@@ -11,7 +11,6 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 
 def test_there_are_notebooks():
     assert len(NOTEBOOKS) >= 3
-    assert STARTS_FIRST <= {p.name for p in NOTEBOOKS}
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
@@ -20,20 +19,7 @@ def test_notebook_is_committed_without_outputs(path):
     assert all(not cell.get("outputs") for cell in nb.cells if cell.cell_type == "code")
 
 
-#: The posterior notebook is the suite's longest test (3-4 minutes on one core, NUTS on
-#: real slips) and loads nothing the other tests compile, so it starts first
-#: (tests/conftest.py): under pytest-xdist it then runs beside the other tests.
-STARTS_FIRST = {"05_posterior.ipynb"}
-
-
-@pytest.mark.parametrize(
-    "path",
-    [
-        pytest.param(p, marks=pytest.mark.starts_first) if p.name in STARTS_FIRST else p
-        for p in NOTEBOOKS
-    ],
-    ids=lambda p: p.name,
-)
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     # A fresh kernel sees the devices a user's would: not the extra CPU devices that
