@@ -61,8 +61,8 @@ def _prevbefore_chain(x, n=_ULPS):
 @jax.custom_jvp
 def prevbefore_100(x):
     """The float 100 ULPs below ``x``: 100 steps of ``equinox.internal.prevbefore``,
-    bitwise, in a handful of operations where x > 2⁻¹⁰⁰⁰ (or +inf); its tangent is x's,
-    as prevbefore's is."""
+    bitwise, in a handful of operations where x > 2⁻¹⁰⁰⁰ (or +inf) in float64 (other
+    dtypes take the 100 steps); its tangent is x's, as prevbefore's is."""
     x = jnp.asarray(x)
     if x.dtype != jnp.float64:
         return _prevbefore_chain(x)
