@@ -7,8 +7,8 @@ bit-level ``nextafter`` and its special cases), so every solve carries some 3,00
 and a further copy under each forward-mode tangent: in a fit's residual-and-Jacobian
 program they are 43 % of all operations, and XLA compiles them all. diffrax has no option
 that avoids them. Without them, tracing + compiling + a first call of granfric's largest
-programs takes 0.71-0.95 of the time (``benchmarks/bench_compile.py``: the critical
-velocity 0.71, an event fit's model 0.80, a fit's model 0.88), and later calls are as fast.
+programs takes 0.70-0.91 of the time (``benchmarks/bench_compile.py``: the critical
+velocity 0.70, a fit's model 0.83, an event fit's model 0.87), and later calls are as fast.
 
 :func:`diffeqsolve` here is ``diffrax.diffeqsolve`` whose loop computes the same value in
 closed form: for t1 > 2⁻¹⁰⁰⁰ (and +inf) the IEEE bit pattern of t1 minus 100, which is
