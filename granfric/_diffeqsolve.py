@@ -106,21 +106,21 @@ def _patched_loop():
 
 
 _lock = threading.RLock()
-_depth = 0
+_depth = 0  # solves being traced with the patched loop installed
+_saved_loop = None  # what ``diffrax._integrate.loop`` was when the outermost one began
 
 
 @contextlib.contextmanager
 def _closed_form_floor():
     """Within this block diffrax's adjoints find the patched ``loop``."""
-    global _depth
+    global _depth, _saved_loop
     patched = _patched_loop()
     if patched is None:
         yield
         return
     with _lock:
         if _depth == 0:
-            _closed_form_floor.original = _integrate.loop
-            _integrate.loop = patched
+            _saved_loop, _integrate.loop = _integrate.loop, patched
         _depth += 1
     try:
         yield
@@ -128,7 +128,7 @@ def _closed_form_floor():
         with _lock:
             _depth -= 1
             if _depth == 0:
-                _integrate.loop = _closed_form_floor.original
+                _integrate.loop, _saved_loop = _saved_loop, None
 
 
 def diffeqsolve(*args, **kwargs):
