@@ -155,7 +155,7 @@ def sweep(
     # Small batches are padded to a power of two so that varying sizes share compilations.
     wanted = min(chunk_size, 1 << max(n - 1, 1).bit_length())
     chunk = max(n_dev, int(math.ceil(wanted / n_dev)) * n_dev)
-    sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if shard and n_dev > 1 else None
+    sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if n_dev > 1 else None
     multi_process = jax.process_count() > 1
     cache_dir = _cache.active_cache_dir()
     if multi_process or cache_dir is None:
