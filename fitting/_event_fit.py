@@ -395,6 +395,8 @@ def _evaluate(
     app,
     shift_max,
     start,
+    rtol=SolverOptions.rtol,
+    atol=SolverOptions.atol,
     *,
     free,
     slide_on=False,
@@ -412,9 +414,12 @@ def _evaluate(
     residuals then end with one more, its re-stick residual: the model slip's smallest
     velocity after its fastest (0 when it re-sticks; ``_threshold_slip_force``) over
     ``RESTICK_VELOCITY_SD``, so r and the Jacobian blocks have K + 1 columns. With
-    ``random_F0`` each event's parameters end with log F0_i, its own dynamic level."""
+    ``random_F0`` each event's parameters end with log F0_i, its own dynamic level.
+    ``rtol``, ``atol``: the slip solver's dimensionless tolerances, arguments of the
+    compiled program (the least-squares fit keeps granfric's defaults; the posterior passes
+    ``fitting._event_posterior.SAMPLER_RTOL`` and ``SAMPLER_ATOL``)."""
     nf = len(free)
-    opts = SolverOptions(adjoint=diffrax.ForwardMode())
+    opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 
     def shared_params(g):
         values = {name: start[i] for i, name in enumerate(EVENT_PARAM_NAMES)}

@@ -37,6 +37,8 @@ more forward-mode tangents of that event's own slip only (the Jacobian is block-
 event's residuals depend on the shared parameters and its own two), so one gradient of
 the whole log density is one evaluation of the event fit's residuals and Jacobian blocks.
 
+The slip solves run at ``SAMPLER_RTOL`` and ``SAMPLER_ATOL``, coarser than the fit's.
+
 The chains start from the least-squares optimum of ``fitting.fit_events`` and run in the
 coordinates whitened by its Laplace covariance (Gauss–Newton Hessian of the likelihood
 plus the priors' Hessian), through the same adaptation and chunked NUTS program as
@@ -61,6 +63,7 @@ import numpy as np
 from jax.scipy.stats import norm
 
 from granfric._checks import status_reported_checks
+from granfric._exact import SolverOptions
 
 from ._event_fit import (
     DEFAULT_EVENT_FREE,
@@ -98,6 +101,15 @@ F0_SD_PRIOR = (0.05, 5.0)
 HYPER_NAMES = ("F1", "F1_sd")
 #: ... and of the dynamic levels' distribution, with ``random_F0``.
 LEVEL_NAMES = ("F0", "F0_sd")
+#: Dimensionless tolerances of the slip solves inside the sampler's likelihood. The
+#: least-squares fit solves at granfric's defaults (1e-10, 1e-12); a leapfrog step needs
+#: the log density to far less than one unit, and at these tolerances the weighted
+#: residuals move by under 1e-5 of the noise (tests/test_event_posterior.py bounds it)
+#: while a leapfrog step costs about 0.55x as much (2.9-3.7 against 5.3-6.5 ms on the 4
+#: slips of notebooks/05_posterior.ipynb). docs/event-fit.md, "Solver tolerance in the
+#: likelihood", has the measurements, divergent draws included.
+SAMPLER_RTOL = 1e-8
+SAMPLER_ATOL = 1e-10
 
 
 def hyper_names(random_F0: bool) -> tuple[str, ...]:
@@ -137,7 +149,9 @@ class _EventTarget:
     [log F0, log F0_sd,] log s] (the bracketed parts with ``random_F0``).
     """
 
-    def __init__(self, problem: EventProblem, theta_star, loss, prior):
+    def __init__(
+        self, problem: EventProblem, theta_star, loss, prior, rtol=SAMPLER_RTOL, atol=SAMPLER_ATOL
+    ):
         self.problem, self.loss = problem, loss
         nf, E, P = problem.n_free, problem.n_events, problem.n_per_event
         rF0 = problem.random_F0
@@ -170,6 +184,8 @@ class _EventTarget:
                 app,
                 shift_max,
                 start,
+                rtol,
+                atol,
                 free=free,
                 slide_on=True,
                 random_F0=rF0,
@@ -296,6 +312,8 @@ def sample_event_posterior(
     progress: bool = False,
     devices=None,
     random_F0: bool = False,
+    rtol: float = SAMPLER_RTOL,
+    atol: float = SAMPLER_ATOL,
 ) -> PosteriorResult:
     """Sample the posterior of α, b, F0, F1, F1_sd given the slips of recordings (NUTS).
 
@@ -312,6 +330,9 @@ def sample_event_posterior(
             :func:`fitting.sample_posterior`.
         fit_result: a finished :func:`fitting.fit_events` result of the same problem.
         problem: a prebuilt :class:`fitting.EventProblem`.
+        rtol, atol: dimensionless tolerances of the slip solves in the likelihood (default
+            ``SAMPLER_RTOL``, ``SAMPLER_ATOL``: coarser than the least-squares fit's, which
+            halves the cost of a draw and moves the residuals by under 1e-5 of the noise).
 
     Returns:
         A :class:`fitting.PosteriorResult`; ``idata.posterior`` holds the free shared
@@ -321,6 +342,7 @@ def sample_event_posterior(
     """
     t_begin = time.monotonic()
     _check_sampler_args(loss, chains, samples, warmup)
+    SolverOptions(rtol=rtol, atol=atol)  # refuses a tolerance that is not > 0, naming it
     if problem is None:
         problem = EventProblem(recordings, events, free, init, g=g, random_F0=random_F0)
     elif random_F0 and not problem.random_F0:
@@ -335,7 +357,7 @@ def sample_event_posterior(
         raise ValueError("fit_result and problem differ in random_F0")
     say = _Say(progress)
     with status_reported_checks():
-        target = _EventTarget(problem, fit_result.theta, loss, prior)
+        target = _EventTarget(problem, fit_result.theta, loss, prior, rtol, atol)
         run = _run_chains(
             target.logdensity,
             target.D,
@@ -401,6 +423,8 @@ def sample_event_posterior(
             loss=loss,
             max_doublings=max_doublings,
             random_F0=problem.random_F0,
+            rtol=float(rtol),
+            atol=float(atol),
         ),
         timings=run.timings(t_begin),
     )

@@ -140,6 +140,37 @@ def test_intervals_hold_the_truth_and_match_gauss_newton(synthetic):
     assert np.max(np.abs(F1_i - np.asarray(rec["F1"]))) < 2e-3
 
 
+def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_noise(synthetic):
+    """The likelihood's slip solves run at SAMPLER_RTOL/ATOL, the least-squares fit's at
+    granfric's defaults: the weighted residuals (units of the noise) differ by about a
+    millionth of the noise and their Jacobian by a few 1e-7 of its size (measured: 1.9e-6
+    and 3.4e-7, at the optimum and at 3 points 0.05 away in every coordinate)."""
+    from fitting._event_fit import _evaluate
+    from fitting._event_posterior import SAMPLER_ATOL, SAMPLER_RTOL
+
+    rec, fit, post, _ = synthetic
+    assert post.summary["settings"]["rtol"] == SAMPLER_RTOL == 1e-8
+    problem = fitting.EventProblem([dict(t=rec["t"], F=rec["F"], **SYN_RIG)], [rec["events"]])
+    a = problem._args
+    data = (jnp.asarray(problem.tau), jnp.asarray(problem.y), a["tau_mask"], a["weight"])
+    data += (a["app"], a["shift_max"], a["start"])
+
+    def blocks(theta, rtol, atol):
+        out = _evaluate(jnp.asarray(theta), jnp.inf, *data, rtol, atol, free=problem.free,
+                        slide_on=True, random_F0=False)  # fmt: skip
+        return [np.asarray(x) for x in out[:4]]
+
+    rng = np.random.default_rng(0)
+    for step in (0.0, 0.05, 0.05, 0.05):
+        theta = fit.theta + step * rng.standard_normal(fit.theta.size)
+        coarse, fine = blocks(theta, SAMPLER_RTOL, SAMPLER_ATOL), blocks(theta, 1e-10, 1e-12)
+        assert coarse[3].all() and fine[3].all()
+        dr = np.abs(coarse[0] - fine[0])[:, :-1][problem.mask]
+        assert 0.0 < dr.max() < 1e-5, dr.max()
+        for J_coarse, J_fine in zip(coarse[1:3], fine[1:3], strict=True):
+            assert np.abs(J_coarse - J_fine).max() < 3e-6 * np.abs(J_fine).max()
+
+
 def test_summary_has_the_documented_keys(synthetic):
     _, _, post, _ = synthetic
     s = post.summary
@@ -158,6 +189,8 @@ def test_unknown_prior_and_bad_settings_are_refused(synthetic):
         fitting.sample_event_posterior(recs, [rec["events"]], priors={"F2": "lognormal(1, 2)"})
     with pytest.raises(ValueError, match="chains must be an integer >= 1, got 0"):
         fitting.sample_event_posterior(recs, [rec["events"]], chains=0)
+    with pytest.raises(ValueError, match=r"rtol = 0.0 is invalid: expected a finite value > 0"):
+        fitting.sample_event_posterior(recs, [rec["events"]], rtol=0.0)
 
 
 def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
