@@ -145,25 +145,28 @@ def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_n
     granfric's defaults: the weighted residuals (units of the noise) differ by about a
     millionth of the noise and their Jacobian by a few 1e-7 of its size (measured: 1.9e-6
     and 3.4e-7, at the optimum and at 3 points 0.05 away in every coordinate)."""
-    from fitting._event_fit import _evaluate
-    from fitting._event_posterior import SAMPLER_ATOL, SAMPLER_RTOL
+    from fitting._event_posterior import (
+        SAMPLER_ATOL,
+        SAMPLER_RTOL,
+        _EventTarget,
+        default_event_priors,
+    )
 
     rec, fit, post, _ = synthetic
     assert post.summary["settings"]["rtol"] == SAMPLER_RTOL == 1e-8
     problem = fitting.EventProblem([dict(t=rec["t"], F=rec["F"], **SYN_RIG)], [rec["events"]])
-    a = problem._args
-    data = (jnp.asarray(problem.tau), jnp.asarray(problem.y), a["tau_mask"], a["weight"])
-    data += (a["app"], a["shift_max"], a["start"])
-
-    def blocks(theta, rtol, atol):
-        out = _evaluate(jnp.asarray(theta), jnp.inf, *data, rtol, atol, free=problem.free,
-                        slide_on=True, random_F0=False)  # fmt: skip
-        return [np.asarray(x) for x in out[:4]]
+    prior = default_event_priors(problem)
+    # the residual blocks the sampler's log density is built on, at each pair of tolerances
+    coarse_blocks, fine_blocks = (
+        _EventTarget(problem, fit.theta, "huber", prior, rtol, atol).blocks
+        for rtol, atol in ((SAMPLER_RTOL, SAMPLER_ATOL), (1e-10, 1e-12))
+    )
 
     rng = np.random.default_rng(0)
     for step in (0.0, 0.05, 0.05, 0.05):
-        theta = fit.theta + step * rng.standard_normal(fit.theta.size)
-        coarse, fine = blocks(theta, SAMPLER_RTOL, SAMPLER_ATOL), blocks(theta, 1e-10, 1e-12)
+        theta = jnp.asarray(fit.theta + step * rng.standard_normal(fit.theta.size))
+        coarse = [np.asarray(x) for x in coarse_blocks(theta)]
+        fine = [np.asarray(x) for x in fine_blocks(theta)]
         assert coarse[3].all() and fine[3].all()
         dr = np.abs(coarse[0] - fine[0])[:, :-1][problem.mask]
         assert 0.0 < dr.max() < 1e-5, dr.max()
