@@ -41,7 +41,9 @@ class FrictionLoop(eqx.Module):
 
     Attributes:
         v_slip, F_slip: plate velocity (m/s) and friction over weight F/(M g) along the slip,
-            from onset to re-stick.
+            from onset to re-stick; the last point is the slip's end seen from the slip
+            side, v = 0 and F = F0 + F1 exp(−(α τ_s)^n) (the force then drops to the
+            re-stick value, the first of ``F_stick``).
         F_stick: friction over weight along the stick branch (velocity zero), from the
             re-stick value up to F_max/(M g).
         tau: time since onset of each slip-branch point, s.
@@ -74,4 +76,20 @@ def friction_velocity_loop(
     weight = apparatus.M * apparatus.g
     restick_force = apparatus.k * traj.dx[-1] / weight
     F_stick = restick_force + (params.F0 + params.F1 - restick_force) * frac
-    return FrictionLoop(v_slip=traj.v, F_slip=traj.F / weight, F_stick=F_stick, tau=tau)
+    v_slip, F_slip = slip_branch_end(params, cycle.slip_duration, traj.v, traj.F / weight)
+    return FrictionLoop(v_slip=v_slip, F_slip=F_slip, F_stick=F_stick, tau=tau)
+
+
+def slip_branch_end(params: FrictionParams, slip_duration, v, F):
+    """(v, F/(M g)) of a slip branch sampled up to τ = τ_s, its last sample replaced by the
+    slip-side limit v = 0, F = F0 + F1 exp(−(α τ_s)^n).
+
+    At τ = τ_s itself the force jumps from that value to the re-stick force, and which of the
+    two a trajectory evaluated there returns hangs on the last bit of the located event time:
+    different rounding (another CPU, another release) gives the other side, a change of
+    ~0.1 M g in one point. The limit makes the branch's end the same everywhere.
+    """
+    tail = params.F0 + params.F1 * jnp.exp(-((params.alpha * slip_duration) ** params.n))
+    v = v.at[..., -1].set(0.0)
+    F = F.at[..., -1].set(tail)
+    return v, F

@@ -11,6 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from granfric._profiles import slip_branch_end
+
 from ._base import PENALTY, TimeResolvedResidual
 
 
@@ -54,11 +56,14 @@ class FrictionLoop(TimeResolvedResidual):
         return jnp.maximum((onset + period)[:, None] + slip[:, None] * frac[None, :], 0.0)
 
     def evaluate(self, params, cycles, nuisances, xs, trajectories, g):
-        _, _, _, finite = self._onset_and_cycle(params, cycles, g)
+        _, _, slip, finite = self._onset_and_cycle(params, cycles, g)
         a = jnp.asarray(self.trajectory_apparatus)
         k, M = a[:, 0], a[:, 1]
-        v_model = trajectories.v
-        F_model = trajectories.F / (M[:, None] * g)
+        # The last sample, at the re-stick itself, as its slip-side limit: evaluated there the
+        # force is either side of its jump depending on rounding (granfric.slip_branch_end).
+        v_model, F_model = slip_branch_end(
+            params, slip, trajectories.v, trajectories.F / (M[:, None] * g)
+        )
         restick = k * trajectories.dx[:, -1] / (M * g)
         ok = finite[:, None] & jnp.isfinite(v_model)
         x, y, mask = jnp.asarray(self.x), jnp.asarray(self.y), jnp.asarray(self.mask)
@@ -83,6 +88,7 @@ class FrictionLoop(TimeResolvedResidual):
             r=r,
             y_model=v_model,
             loop_F=F_model,
+            restick=restick,
             period=cycles.period,
             slip_duration=cycles.slip_duration,
         )
@@ -93,6 +99,5 @@ class FrictionLoop(TimeResolvedResidual):
         return r, r * self.sigma[j][m]  # distance in F/(M g) units
 
     def model_curve(self, out, j, params):
-        y_model, loop_F = out["y_model"][j], out["loop_F"][j]
-        restick = loop_F[-1]
+        y_model, loop_F, restick = out["y_model"][j], out["loop_F"][j], out["restick"][j]
         return np.r_[y_model, 0.0, 0.0], np.r_[loop_F, restick, float(params.F0 + params.F1)]
