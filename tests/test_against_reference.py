@@ -222,19 +222,40 @@ def critical_speed_fig5():
     return lo, hi
 
 
-@pytest.mark.parametrize("side", [-1e-6, -1e-8, 1e-6])
-def test_exact_cycle_near_critical_speed(critical_speed_fig5, side):
+NEAR_CRITICAL_BELOW = (-1e-6, -1e-7, -1e-8)
+
+
+@pytest.fixture(scope="module")
+def near_critical_references(critical_speed_fig5):
+    """The reference's cycle at V = Vc (1 + side), for each side tested below."""
+    out = {}
+    for side in (*NEAR_CRITICAL_BELOW, 1e-6):
+        V = (critical_speed_fig5[0] if side < 0 else critical_speed_fig5[1]) * (1 + side)
+        out[side] = V, reference_cycle(**PAPER, k=1077.0, M=0.0109, V=V)
+    return out
+
+
+def test_the_near_critical_cases_include_grazing_re_sticks(near_critical_references):
+    """Below Vc the re-stick is a velocity minimum that grazes zero; the reference meets it
+    as such (found at the minimum, not by the sign test) in most of the cases tested, so the
+    package is checked where it is hard. Which cases those are hangs on the reference's step
+    placement, i.e. on rounding: -1e-6 has been met both ways, on two CPUs."""
+    grazed = [near_critical_references[side][1]["slip"].grazed for side in NEAR_CRITICAL_BELOW]
+    assert sum(grazed) >= 2, dict(zip(NEAR_CRITICAL_BELOW, grazed, strict=True))
+
+
+@pytest.mark.parametrize("side", [*NEAR_CRITICAL_BELOW, 1e-6])
+def test_exact_cycle_near_critical_speed(near_critical_references, side):
     """Just below the critical speed the velocity only grazes zero inside a solver step:
     the package must still find the re-stick (oscillatory stick-slip, observables as the
     reference's to 1e-5: the root beside a velocity minimum is ill-conditioned); just
     above, it must slide steadily."""
-    V = (critical_speed_fig5[0] if side < 0 else critical_speed_fig5[1]) * (1 + side)
-    ref = reference_cycle(**PAPER, k=1077.0, M=0.0109, V=V)
+    V, ref = near_critical_references[side]
     c = gf.stick_slip_cycle(gf.FrictionParams(**PAPER), gf.Apparatus(k=1077.0, M=0.0109, V=V))
     assert int(c.status) == 0, c.status_name
     assert c.regime == _expected_regime(ref)
     if side < 0:
-        assert ref["slip"].grazed  # the reference met it as a grazing case
+        assert ref["regime"] == "stick-slip"
         assert_close_pairs(
             {key: (getattr(c, key), ref[key]) for key in OBSERVABLES},
             rtol=1e-5,
