@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 from helpers import assert_close_pairs
-from reference import reference_cycle, reference_trajectory
+from reference import reference_cycle, reference_trajectory, slip_profile
 
 import granfric as gf
 
@@ -275,3 +275,29 @@ def test_a_non_default_gravity_matches_the_reference():
     )
     earth = gf.stick_slip_cycle(gf.FrictionParams(**p), gf.Apparatus(**app))
     assert abs(float(earth.period) / float(c.period) - 1) > 1e-2  # g matters
+
+
+@pytest.mark.parametrize(("k", "V"), [(134.7, 1.1333e-4), (5000.0, 1e-4)])
+def test_friction_velocity_loop_follows_the_reference_and_ends_on_the_slip_side(k, V):
+    """Fig 4's loop: the slip branch is the reference's friction and velocity along the slip
+    (measured: 1.5e-11 M g, 4e-10 of v_max); its last point, at the re-stick itself, is the
+    slip side's limit v = 0, F = F0 + F1 exp(−(α τ_s)^n) (unsaturated at k = 5000: 0.465
+    M g, not F0) whatever the rounding of the located re-stick; the stick branch rises
+    from the reference's re-stick force (k dx_restick, measured 4e-11 M g) to F0 + F1."""
+    app = dict(k=k, M=0.0109, V=V)
+    cyc = reference_cycle(**PAPER, **app)
+    params, apparatus = gf.FrictionParams(**PAPER), gf.Apparatus(**app)
+    loop = gf.friction_velocity_loop(params, apparatus, gf.stick_slip_cycle(params, apparatus))
+    frac = np.linspace(0.0, 1.0, np.asarray(loop.F_slip).size)
+    _, v_ref, F_ref = slip_profile(cyc, frac * cyc["slip_duration"])
+    weight = app["M"] * 9.81
+    F_slip, v_slip, F_stick = (np.asarray(a) for a in (loop.F_slip, loop.v_slip, loop.F_stick))
+    assert np.max(np.abs(F_slip - F_ref / weight)) < 2e-10
+    assert np.max(np.abs(v_slip - v_ref)) < 4e-9 * np.max(v_ref)
+    assert v_slip[-1] == 0.0
+    tail = PAPER["F0"] + PAPER["F1"] * math.exp(-((PAPER["alpha"] * cyc["slip_duration"]) ** 2))
+    assert abs(F_slip[-1] - tail) < 2e-10
+    assert F_stick[0] == pytest.approx(k * cyc["dx_restick"] / weight, abs=4e-10)
+    assert F_stick[-1] == pytest.approx(PAPER["F0"] + PAPER["F1"], abs=1e-14)
+    if k == 5000.0:
+        assert tail - PAPER["F0"] > 0.02  # the case where the limit is not just F0
