@@ -89,30 +89,34 @@ def test_posterior_intervals_hold_the_truth(recording, fits):
     problem, fit, _ = fits
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        # At the least-squares fit's tolerances, not the sampler's default: the assertion
-        # of no divergent draw below is about this one seeded run, whose chains any change
-        # of rounding replaces by others. Over seeds 0-9 (2 x 150 draws each) 3 runs had
-        # 1-3 divergent draws at rtol 1e-10, 5 had one at 1e-8: 0.20 % and 0.17 % of the
-        # draws, the same rate; seed 0 has none at 1e-10. The sampler's tolerance is
-        # checked in tests/test_event_posterior.py.
         post = fitting.sample_event_posterior(
-            recs, evs, problem=problem, fit_result=fit, chains=2, warmup=150, samples=150,
-            rtol=1e-10, atol=1e-12,
-        )  # fmt: skip
+            recs, evs, problem=problem, fit_result=fit, chains=2, warmup=150, samples=150
+        )
     s = post.summary
     messages = [str(w.message) for w in caught]
     assert set(s["mean"]) == {"alpha", "b", "F1", "F1_sd", "F0", "F0_sd", "noise_scale"}
-    assert s["divergences"] == 0, messages
+    # Divergent draws and R-hat of two chains of 150 draws vary with the chains drawn, i.e.
+    # with the seed and with any change of rounding (another CPU, another release). Seeds
+    # 0-7 on one CPU: 0 0 0 0 1 0 0 0 divergent draws of 300 at the sampler's tolerances
+    # (1e-8), largest R-hat 1.011-1.051; at 1e-10, 0 0 0 0 0 5 0 2 and 1.020-1.056; on
+    # another CPU, 3 of seeds 0-9 had 1-3 at 1e-10 and one an R-hat of 1.061. Everything
+    # else asserted here held in every one of those runs. What holds in every run: few
+    # divergent draws, chains that broadly agree, and either said in a warning.
+    assert s["divergences"] <= 0.02 * s["draws"], messages
+    assert (s["divergences"] > 0) == any("divergent" in m for m in messages), messages
     for name in ("alpha", "b", "F1", "F1_sd", "F0", "F0_sd"):
-        assert s["rhat"][name] < 1.05, (name, s["rhat"][name])
+        assert s["rhat"][name] < 1.1, (name, s["rhat"][name])
+        if s["rhat"][name] > 1.01:
+            assert any(f"R-hat of {name}" in m for m in messages), (name, messages)
     for name in ("F1", "F1_sd", "F0", "F0_sd"):
         lo, hi = s["hdi_95"][name]
         assert lo < TRUE[name] < hi, (name, lo, hi)
     # This recording's least-squares b is 2.2 standard errors from the truth (the fit's test
     # above): a property of the data, so a correct posterior puts the truth outside its 95 %
     # HDI about as often as inside. What must hold instead: α and b agree with the fit
-    # (centre and spread) and hold the truth within 3 posterior sd. Measured: means 0.09 and
-    # 0.05 standard errors from the fit's, sd / stderr 1.03 and 0.96, b's truth 2.3 sd away.
+    # (centre and spread) and hold the truth within 3 posterior sd. Measured over seeds 0-7:
+    # means within 0.14 standard errors of the fit's, sd / stderr 0.94-1.09, b's truth
+    # 1.9-2.2 sd away (at 1e-10: 0.14, 0.96-1.26, 1.8-2.3).
     for name in ("alpha", "b"):
         mean, sd = s["mean"][name], s["sd"][name]
         assert abs(mean - TRUE[name]) < 3 * sd, (name, mean, sd)
