@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from ._exact import simulate_exact
+from ._friction import avrami_exponent_term
 from ._params import Apparatus, FrictionParams
 
 
@@ -89,7 +90,9 @@ def slip_branch_end(params: FrictionParams, slip_duration, v, F):
     different rounding (another CPU, another release) gives the other side, a change of
     ~0.1 M g in one point. The limit makes the branch's end the same everywhere.
     """
-    tail = params.F0 + params.F1 * jnp.exp(-((params.alpha * slip_duration) ** params.n))
+    tail = params.F0 + params.F1 * jnp.exp(
+        -avrami_exponent_term(slip_duration, params.alpha, params.n)
+    )
     v = v.at[..., -1].set(0.0)
     F = F.at[..., -1].set(tail)
     return v, F
