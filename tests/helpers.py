@@ -118,3 +118,15 @@ def compilations(fn):
     finally:
         _RECORDER.recording = False
     return _RECORDER.names[start:], out
+
+
+def assert_failed_diagnostics_are_warned(summary, messages, names, chains):
+    """Every diagnostic of a posterior summary that fails the documented thresholds (R-hat >
+    1.01, fewer than 100 effective draws per chain, any divergent draw) is named in one of
+    ``messages``, the warnings the sampler emitted."""
+    for name in names:
+        if summary["rhat"][name] > 1.01:
+            assert any(f"R-hat of {name}" in m for m in messages), (name, messages)
+        if summary["ess_bulk"][name] < 100 * chains:
+            assert any(f"effective draws of {name}" in m for m in messages), (name, messages)
+    assert (summary["divergences"] > 0) == any("divergent" in m for m in messages), messages

@@ -14,6 +14,7 @@ import warnings
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_failed_diagnostics_are_warned
 from recordings import synthetic_recording
 from scipy.integrate import solve_ivp
 
@@ -134,10 +135,9 @@ def test_intervals_hold_the_truth_and_match_gauss_newton(synthetic):
         # and with any change of rounding (another CPU, another release): over seeds 0-7 the
         # largest R-hat was 1.008 to 1.056 (no divergent draw, every interval holding the
         # truth). What holds in every run: chains that broadly agree, and a value above
-        # 1.01 said in a warning.
+        # 1.01 said in a warning (below).
         assert s["rhat"][name] < 1.1, (name, s["rhat"][name])
-        if s["rhat"][name] > 1.01:
-            assert any(f"R-hat of {name}" in m for m in messages), (name, messages)
+    assert_failed_diagnostics_are_warned(s, messages, ("alpha", "b", "F0", "F1", "F1_sd"), 2)
     for name in ("alpha", "b", "F0"):
         ratio = s["sd"][name] / fit.stderr[name]
         assert 0.6 < ratio < 1.6, (name, ratio)

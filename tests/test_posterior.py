@@ -17,6 +17,7 @@ import arviz as az
 import numpy as np
 import pytest
 import reference as ref
+from helpers import assert_failed_diagnostics_are_warned
 
 import fitting
 from fitting._posterior import PosteriorWarning, Prior, parse_prior
@@ -95,12 +96,7 @@ def test_diagnostics_are_reported_and_warned(kinematics):
     assert s["draws"] == SHORT["chains"] * SHORT["samples"]
     assert set(s) >= {"mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk", "divergences"}
     assert post.warnings == caught  # every failed diagnostic was emitted, none hidden
-    for name in FREE:
-        if s["rhat"][name] > 1.01:
-            assert any(f"R-hat of {name}" in m for m in caught)
-        if s["ess_bulk"][name] < 100 * SHORT["chains"]:
-            assert any(f"effective draws of {name}" in m for m in caught)
-    assert (s["divergences"] > 0) == any("divergent" in m for m in caught)
+    assert_failed_diagnostics_are_warned(s, caught, FREE, SHORT["chains"])
     assert post.idata.posterior["alpha"].shape == (SHORT["chains"], SHORT["samples"])
     assert s["timings"]["leapfrog_per_draw"] >= 1
 

@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import assert_failed_diagnostics_are_warned
 from recordings import synthetic_recording
 
 import fitting
@@ -103,11 +104,10 @@ def test_posterior_intervals_hold_the_truth(recording, fits):
     # else asserted here held in every one of those runs. What holds in every run: few
     # divergent draws, chains that broadly agree, and either said in a warning.
     assert s["divergences"] <= 0.02 * s["draws"], messages
-    assert (s["divergences"] > 0) == any("divergent" in m for m in messages), messages
-    for name in ("alpha", "b", "F1", "F1_sd", "F0", "F0_sd"):
+    names = ("alpha", "b", "F1", "F1_sd", "F0", "F0_sd")
+    for name in names:
         assert s["rhat"][name] < 1.1, (name, s["rhat"][name])
-        if s["rhat"][name] > 1.01:
-            assert any(f"R-hat of {name}" in m for m in messages), (name, messages)
+    assert_failed_diagnostics_are_warned(s, messages, names, 2)
     for name in ("F1", "F1_sd", "F0", "F0_sd"):
         lo, hi = s["hdi_95"][name]
         assert lo < TRUE[name] < hi, (name, lo, hi)
