@@ -586,7 +586,17 @@ def _chain_devices(devices, chains):
 
 
 def _run_chains(
-    logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices=None
+    logdensity,
+    D,
+    chains,
+    warmup,
+    samples,
+    seed,
+    max_doublings,
+    progress,
+    say,
+    devices=None,
+    target_acceptance=0.8,
 ):
     """Window adaptation and NUTS sampling of ``chains`` chains in whitened coordinates.
 
@@ -597,13 +607,15 @@ def _run_chains(
     program (a chunk of ``CHUNK`` steps whose per-step inputs say whether to adapt): one
     compilation instead of two, and progress during the warmup too. Chains are vmapped
     within a group, one group per device (see the comment at the compilation below).
+    ``target_acceptance``: the mean acceptance the dual averaging tunes the step size to
+    (Stan's ``adapt_delta``; 0.8 as Stan and blackjax by default).
     """
     import blackjax
     from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
     from blackjax.adaptation.step_size import dual_averaging_adaptation
     from blackjax.adaptation.window_adaptation import build_schedule
 
-    da_init, da_update, da_final = dual_averaging_adaptation(0.8)
+    da_init, da_update, da_final = dual_averaging_adaptation(target_acceptance)
     mm_init, mm_update, mm_final = mass_matrix_adaptation(True)
     kernel = blackjax.nuts.build_kernel()
 
