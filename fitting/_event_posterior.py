@@ -39,10 +39,15 @@ the whole log density is one evaluation of the event fit's residuals and Jacobia
 
 The slip solves run at ``SAMPLER_RTOL`` and ``SAMPLER_ATOL``, coarser than the fit's.
 
-The chains start from the least-squares optimum of ``fitting.fit_events`` and run in the
-coordinates whitened by its Laplace covariance (Gauss–Newton Hessian of the likelihood
-plus the priors' Hessian), through the same adaptation and chunked NUTS program as
-``fitting.sample_posterior``.
+The chains start at the posterior mode, found from the least-squares optimum of
+``fitting.fit_events`` by Levenberg–Marquardt on −log posterior (``_posterior_mode``: the
+fit's compiled residuals and Jacobian, nothing compiled anew), and run in the coordinates
+whitened by the Laplace covariance there (Gauss–Newton Hessian of the likelihood plus the
+priors' Hessian), through the same adaptation and chunked NUTS program as
+``fitting.sample_posterior``, the step size adapted to a mean acceptance of
+``TARGET_ACCEPTANCE``. Where least squares runs off to an edge the data do not bound (α → ∞,
+b → 0 on real slips), the mode is where the priors pull it back, inside the posterior's
+bulk (docs/event-fit.md, "Where the chains start").
 
 **Per-event levels** (``random_F0``): each slip also has its own dynamic level F0_i (it
 slides against F0_i + F1_i (1 − θ) + b ẋ), F0_i ~ Normal(F0, F0_sd) truncated to
@@ -268,17 +273,72 @@ class _EventTarget:
         hyper0 = spread_start(np.exp(ev_star[:, 0]))
         if rF0:
             hyper0 += spread_start(np.exp(ev_star[:, 2]))
-        center = np.concatenate([theta_star, hyper0, [math.log(max(s0, 1e-12))]])
-        H = np.zeros((self.D, self.D))
-        Jfull = np.zeros((E, problem.K, self.nt))
-        Jfull[:, :, :nf] = Jg0
-        for e in range(E):
-            Jfull[e, :, nf + P * e : nf + P * e + P] = Je0[e]
-        Jm = Jfull[problem.mask]
-        H[: self.nt, : self.nt] = Jm.T @ Jm / s0**2
-        H[-1, -1] = 2.0 * self.n_real
-        H -= np.asarray(jax.jit(jax.hessian(log_prior))(jnp.asarray(center)))
-        H = 0.5 * (H + H.T)
+        start = np.concatenate([theta_star, hyper0, [math.log(max(s0, 1e-12))]])
+        mask = problem.mask
+        n_real = self.n_real
+        prior_value_and_grad = jax.jit(jax.value_and_grad(log_prior))
+        prior_hessian = jax.jit(jax.hessian(log_prior))
+        lik_value_and_grad = jax.jit(
+            jax.value_and_grad(lambda r, ls: _log_likelihood(r, ls, loss), argnums=(0, 1))
+        )
+
+        def hessian(x, Jg, Je):
+            """Gauss–Newton Hessian of −log posterior at x, from the Jacobian blocks there."""
+            Jfull = np.zeros((E, problem.K, self.nt))
+            Jfull[:, :, :nf] = Jg
+            for e in range(E):
+                Jfull[e, :, nf + P * e : nf + P * e + P] = Je[e]
+            Jm = Jfull[mask]
+            H = np.zeros((self.D, self.D))
+            H[: self.nt, : self.nt] = Jm.T @ Jm * math.exp(-2.0 * x[-1])
+            H[-1, -1] = 2.0 * n_real
+            H -= np.asarray(prior_hessian(jnp.asarray(x)))
+            return 0.5 * (H + H.T)
+
+        def laplace(x, first=None):
+            """(−log posterior, its gradient, its Gauss–Newton Hessian) at x, from the
+            least-squares fit's compiled residuals and Jacobian (``first``: those at x,
+            already computed); the value is +inf where a model slip does not re-stick."""
+            r, Jg, Je, ok = first if first is not None else problem.blocks(x[: self.nt])
+            if not np.all(ok) or not np.all(np.isfinite(r[mask])):
+                return math.inf, None, None
+            ll, (dr, dls) = lik_value_and_grad(jnp.asarray(r[mask]), x[-1])
+            lp, dlp = prior_value_and_grad(jnp.asarray(x))
+            dR = np.zeros(r.shape)
+            dR[mask] = np.asarray(dr)
+            grad = np.concatenate(
+                [
+                    np.einsum("ekp,ek->p", Jg, dR),
+                    np.einsum("ekp,ek->ep", Je, dR).ravel(),
+                    np.zeros(self.n_hyper),
+                    [float(dls)],
+                ]
+            )
+            return -float(ll + lp), -(grad + np.asarray(dlp)), hessian(x, Jg, Je)
+
+        # The chains start at the posterior mode, searched from the least-squares optimum
+        # by ``_posterior_mode``. Where a slip slides on at the optimum the search cannot
+        # run (the fit's residuals give it the constant penalty), and the chains start at
+        # the optimum itself.
+        center, steps, gain = start, 0, 0.0
+        H = hessian(start, Jg0, Je0)
+        if np.all(ok0):
+            f0, grad, H = laplace(start, (r0, Jg0, Je0, ok0))
+            center, f, grad, H, steps = _posterior_mode(laplace, start, f0, grad, H)
+            gain = f0 - f
+        self.start_report = dict(
+            mode_steps=steps,
+            mode_found=bool(np.all(ok0) and steps >= 0),
+            log_posterior_gain=float(gain),
+            values={
+                name: float(np.exp(center[j]))
+                for j, name in [
+                    *enumerate(problem.free),
+                    *((self.nt + j, n) for j, n in enumerate(hyper_names(rF0))),
+                    (self.D - 1, "noise_scale"),
+                ]
+            },
+        )
         evals, evecs = np.linalg.eigh(H)
         floor = 1e-8 * evals.max()
         self.L = evecs / np.sqrt(np.maximum(evals, floor))
@@ -291,6 +351,56 @@ class _EventTarget:
             return jnp.where(jnp.isnan(value), -jnp.inf, value)
 
         self.logdensity = logdensity
+
+
+#: Most Levenberg–Marquardt steps of the search for the posterior mode the chains start at.
+MODE_MAX_STEPS = 60
+#: ... which stops when a step would lower, or an accepted step did lower, −log posterior
+#: by less than this: a start that close to the mode is as good as the mode itself to a
+#: sampler (the log density of the draws varies by about one unit per two dimensions).
+#: Along a direction the data barely bound (log α at the prior's edge) the Gauss–Newton
+#: steps converge linearly, a few 1e-2 per step near the end.
+MODE_TOLERANCE = 1e-2
+#: Mean acceptance the event posterior's step-size adaptation aims at (Stan's
+#: ``adapt_delta``). Above Stan's 0.8, as Stan advises for hierarchical posteriors: the
+#: spreads F1_sd (and F0_sd) make a funnel. From the posterior mode, on the 4 real slips of
+#: notebooks/05_posterior.ipynb (2 chains × 150 draws), the adaptation at 0.8 chose steps
+#: that diverged in 5, 2 and 3 draws of 300 (seeds 0–2); at 0.9 in 0 1 0 0 0 0 0 8 (seeds
+#: 0–7); at 0.95 in 0 1 1 1 0 0 0 2 (docs/event-fit.md, "Where the chains start").
+TARGET_ACCEPTANCE = 0.95
+
+
+def _posterior_mode(laplace, x, f, grad, H):
+    """The mode of the posterior from ``x``: Levenberg–Marquardt on −log posterior with the
+    Gauss–Newton Hessian (``laplace`` gives value, gradient and Hessian; +inf where the
+    model fails, which rejects the step). Returns (x, f, grad, H, steps taken), steps −1
+    when ``MODE_MAX_STEPS`` were not enough (the last accepted point is returned).
+
+    Hand-written rather than optimistix: each step is one call of the least-squares fit's
+    compiled residuals and Jacobian, assembled with the priors in numpy, so the search
+    compiles nothing of the model (an optimistix solver would trace it again)."""
+    lam = 1e-3
+    for step in range(MODE_MAX_STEPS):
+        diag = np.maximum(np.diag(H), 1e-12)
+        try:
+            delta = -np.linalg.solve(H + lam * np.diag(diag), grad)
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        if -float(grad @ delta) < MODE_TOLERANCE:  # the predicted decrease
+            return x, f, grad, H, step
+        f_new, grad_new, H_new = laplace(x + delta)
+        if f_new < f:
+            done = f - f_new < MODE_TOLERANCE  # the actual decrease
+            x, f, grad, H = x + delta, f_new, grad_new, H_new
+            if done:
+                return x, f, grad, H, step + 1
+            lam = max(lam / 3.0, 1e-9)
+        else:
+            lam *= 4.0
+            if lam > 1e8:  # no step of any length lowers it: a mode at the model's edge
+                return x, f, grad, H, step
+    return x, f, grad, H, -1
 
 
 def sample_event_posterior(
@@ -314,6 +424,7 @@ def sample_event_posterior(
     random_F0: bool = False,
     rtol: float = SAMPLER_RTOL,
     atol: float = SAMPLER_ATOL,
+    target_acceptance: float = TARGET_ACCEPTANCE,
 ) -> PosteriorResult:
     """Sample the posterior of α, b, F0, F1, F1_sd given the slips of recordings (NUTS).
 
@@ -333,6 +444,8 @@ def sample_event_posterior(
         rtol, atol: dimensionless tolerances of the slip solves in the likelihood (default
             ``SAMPLER_RTOL``, ``SAMPLER_ATOL``: coarser than the least-squares fit's, which
             halves the cost of a draw and moves the residuals by under 1e-5 of the noise).
+        target_acceptance: the mean acceptance the step size is adapted to, in (0, 1)
+            (default ``TARGET_ACCEPTANCE``, 0.95).
 
     Returns:
         A :class:`fitting.PosteriorResult`; ``idata.posterior`` holds the free shared
@@ -343,6 +456,8 @@ def sample_event_posterior(
     t_begin = time.monotonic()
     _check_sampler_args(loss, chains, samples, warmup)
     SolverOptions(rtol=rtol, atol=atol)  # refuses a tolerance that is not > 0, naming it
+    if not (isinstance(target_acceptance, int | float) and 0.0 < target_acceptance < 1.0):
+        raise ValueError(f"target_acceptance must be a number in (0, 1), got {target_acceptance!r}")
     if problem is None:
         problem = EventProblem(recordings, events, free, init, g=g, random_F0=random_F0)
     elif random_F0 and not problem.random_F0:
@@ -369,6 +484,7 @@ def sample_event_posterior(
             progress,
             say,
             devices,
+            target_acceptance,
         )
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T
@@ -425,7 +541,9 @@ def sample_event_posterior(
             random_F0=problem.random_F0,
             rtol=float(rtol),
             atol=float(atol),
+            target_acceptance=float(target_acceptance),
         ),
+        start=target.start_report,
         timings=run.timings(t_begin),
     )
     for message in messages:

@@ -19,6 +19,7 @@ from recordings import synthetic_recording
 from scipy.integrate import solve_ivp
 
 import fitting
+import fitting._event_posterior as fitting_event_posterior
 import granfric as gf
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
@@ -133,9 +134,10 @@ def test_intervals_hold_the_truth_and_match_gauss_newton(synthetic):
         assert lo < TRUE[name] < hi, (name, lo, hi)
         # R-hat of two chains of 150 draws varies with the chains drawn, i.e. with the seed
         # and with any change of rounding (another CPU, another release): over seeds 0-7 the
-        # largest R-hat was 1.008 to 1.056 (no divergent draw, every interval holding the
-        # truth). What holds in every run: chains that broadly agree, and a value above
-        # 1.01 said in a warning (below).
+        # largest R-hat was 1.011 to 1.035 (chains from the posterior mode, acceptance 0.95;
+        # 1.008 to 1.056 from the least-squares optimum at 0.8), with no divergent draw and
+        # every interval holding the truth in every run. What holds in every run: chains
+        # that broadly agree, and a value above 1.01 said in a warning (below).
         assert s["rhat"][name] < 1.1, (name, s["rhat"][name])
     assert_failed_diagnostics_are_warned(s, messages, ("alpha", "b", "F0", "F1", "F1_sd"), 2)
     for name in ("alpha", "b", "F0"):
@@ -201,6 +203,90 @@ def test_unknown_prior_and_bad_settings_are_refused(synthetic):
         fitting.sample_event_posterior(recs, [rec["events"]], chains=0)
     with pytest.raises(ValueError, match=r"rtol = 0.0 is invalid: expected a finite value > 0"):
         fitting.sample_event_posterior(recs, [rec["events"]], rtol=0.0)
+    for bad in (1.0, 0.0, "0.9"):
+        match = rf"target_acceptance must be a number in \(0, 1\), got {bad!r}"
+        with pytest.raises(ValueError, match=match):
+            fitting.sample_event_posterior(recs, [rec["events"]], target_acceptance=bad)
+
+
+def test_the_chains_start_at_the_posterior_mode(synthetic):
+    """With a converged fit of well-measured slips the mode is near the least-squares
+    optimum (the priors are weak against 8 slips): found, and uphill of it in posterior
+    density, the friction parameters within a small part of a standard error."""
+    _, fit, post, _ = synthetic
+    start = post.summary["start"]
+    assert start["mode_found"] and start["mode_steps"] >= 1
+    assert start["log_posterior_gain"] > 0
+    assert (
+        post.summary["settings"]["target_acceptance"] == fitting_event_posterior.TARGET_ACCEPTANCE
+    )
+    for name in ("alpha", "b", "F0"):
+        assert abs(start["values"][name] - fit.params[name]) < 0.3 * fit.stderr[name], name
+
+
+def _curve_problem():
+    """−log posterior of y = a exp(−c t) + noise with Gaussian priors on (log a, log c),
+    infinite where c > 40 (a model that fails there, as a slip that does not re-stick): its
+    value, gradient and Gauss–Newton Hessian, written here from the formula."""
+    t = np.linspace(0.0, 1.0, 40)
+    y = 2.0 * np.exp(-3.0 * t) + 0.05 * np.sin(37.0 * t)  # a fixed "noise"
+    sigma, mu, tau = 0.05, np.array([0.0, 0.0]), np.array([1.0, 2.0])
+
+    def parts(x):
+        a, c = np.exp(x)
+        model = a * np.exp(-c * t)
+        r = (model - y) / sigma
+        J = np.stack([model, -c * t * model], axis=1) / sigma
+        return r, J
+
+    def f(x):
+        if np.exp(x[1]) > 40.0:
+            return math.inf
+        r, _ = parts(x)
+        return 0.5 * r @ r + 0.5 * np.sum(((x - mu) / tau) ** 2)
+
+    def laplace(x):
+        value = f(x)
+        if not math.isfinite(value):
+            return value, None, None
+        r, J = parts(x)
+        return value, J.T @ r + (x - mu) / tau**2, J.T @ J + np.diag(1.0 / tau**2)
+
+    return f, laplace
+
+
+@pytest.mark.parametrize("x0", [(0.0, 0.0), (0.0, -3.0)], ids=["near", "overshooting"])
+def test_posterior_mode_search_matches_scipy(x0, monkeypatch):
+    """The mode search against scipy's BFGS on the same function: to the optimiser's
+    precision with a tight tolerance, and within a few MODE_TOLERANCE of the minimum with
+    the default one; steps into the region where the model fails are refused."""
+    from scipy.optimize import minimize
+
+    f, plain = _curve_problem()
+    refused = [0]
+
+    def laplace(x):
+        out = plain(x)
+        refused[0] += not math.isfinite(out[0])
+        return out
+
+    x0 = np.array(x0)
+    ref = minimize(
+        f, np.zeros(2), jac=lambda x: laplace(x)[1], method="BFGS", options=dict(gtol=1e-10)
+    )
+    assert np.max(np.abs(laplace(ref.x)[1])) < 1e-6  # converged, whatever its message
+    value, grad, H = laplace(x0)
+    x, fx, _, _, steps = fitting_event_posterior._posterior_mode(laplace, x0, value, grad, H)
+    assert steps >= 1 and math.isfinite(fx)
+    assert 0 <= fx - ref.fun < fitting_event_posterior.MODE_TOLERANCE  # measured: 4e-8
+    monkeypatch.setattr(fitting_event_posterior, "MODE_TOLERANCE", 1e-12)
+    x, fx, grad, _, steps = fitting_event_posterior._posterior_mode(laplace, x0, value, grad, H)
+    assert steps >= 1
+    # measured: |x - x_scipy| <= 5e-9, f - f_scipy <= 4e-14, |gradient| <= 1.3e-5
+    assert np.max(np.abs(x - ref.x)) < 5e-8 and abs(fx - ref.fun) < 5e-13
+    assert np.max(np.abs(grad)) < 1e-4
+    if x0[1] < -1.0:  # from c = 0.05, the first Gauss–Newton steps overshoot to c > 40
+        assert refused[0] > 0
 
 
 def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):

@@ -98,11 +98,13 @@ def test_posterior_intervals_hold_the_truth(recording, fits):
     assert set(s["mean"]) == {"alpha", "b", "F1", "F1_sd", "F0", "F0_sd", "noise_scale"}
     # Divergent draws and R-hat of two chains of 150 draws vary with the chains drawn, i.e.
     # with the seed and with any change of rounding (another CPU, another release). Seeds
-    # 0-7 on one CPU: 0 0 0 0 1 0 0 0 divergent draws of 300 at the sampler's tolerances
-    # (1e-8), largest R-hat 1.011-1.051; at 1e-10, 0 0 0 0 0 5 0 2 and 1.020-1.056; on
-    # another CPU, 3 of seeds 0-9 had 1-3 at 1e-10 and one an R-hat of 1.061. Everything
-    # else asserted here held in every one of those runs. What holds in every run: few
-    # divergent draws, chains that broadly agree, and either said in a warning.
+    # 0-7, chains from the posterior mode at acceptance 0.95: no divergent draw, largest
+    # R-hat 1.005-1.048. Before, from the least-squares optimum at 0.8: 0 0 0 0 1 0 0 0
+    # divergent draws of 300 at the sampler's tolerances (1e-8), R-hat 1.011-1.051; at
+    # 1e-10, 0 0 0 0 0 5 0 2 and 1.020-1.056; on another CPU, 3 of seeds 0-9 had 1-3 at
+    # 1e-10 and one an R-hat of 1.061. Everything else asserted here held in every one of
+    # those runs. What holds in every run: few divergent draws, chains that broadly agree,
+    # and either said in a warning.
     assert s["divergences"] <= 0.02 * s["draws"], messages
     names = ("alpha", "b", "F1", "F1_sd", "F0", "F0_sd")
     for name in names:
@@ -115,8 +117,9 @@ def test_posterior_intervals_hold_the_truth(recording, fits):
     # above): a property of the data, so a correct posterior puts the truth outside its 95 %
     # HDI about as often as inside. What must hold instead: α and b agree with the fit
     # (centre and spread) and hold the truth within 3 posterior sd. Measured over seeds 0-7:
-    # means within 0.14 standard errors of the fit's, sd / stderr 0.94-1.09, b's truth
-    # 1.9-2.2 sd away (at 1e-10: 0.14, 0.96-1.26, 1.8-2.3).
+    # means within 0.20 standard errors of the fit's, sd / stderr 0.91-1.08, b's truth
+    # 1.9-2.4 sd away (before, from the least-squares optimum: 0.14, 0.94-1.09, 1.9-2.2;
+    # at 1e-10: 0.14, 0.96-1.26, 1.8-2.3).
     for name in ("alpha", "b"):
         mean, sd = s["mean"][name], s["sd"][name]
         assert abs(mean - TRUE[name]) < 3 * sd, (name, mean, sd)
