@@ -321,11 +321,12 @@ class _EventTarget:
         # run (the fit's residuals give it the constant penalty), and the chains start at
         # the optimum itself.
         center, steps, gain = start, 0, 0.0
-        H = hessian(start, Jg0, Je0)
         if np.all(ok0):
             f0, grad, H = laplace(start, (r0, Jg0, Je0, ok0))
             center, f, grad, H, steps = _posterior_mode(laplace, start, f0, grad, H)
             gain = f0 - f
+        else:
+            H = hessian(start, Jg0, Je0)
         self.start_report = dict(
             mode_steps=steps,
             mode_found=bool(np.all(ok0) and steps >= 0),
