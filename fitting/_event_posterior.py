@@ -143,6 +143,21 @@ def default_event_priors(problem: EventProblem) -> dict[str, Prior]:
     return out
 
 
+def _block_arrow_gradient(Jg, Je, dr, n_hyper, dls):
+    """The gradient in x of a log likelihood with derivative ``dr`` (E, K) in the
+    residuals and ``dls`` in log s, through the block-arrow Jacobian: ``Jg`` (E, K, nf) for
+    the shared parameters, ``Je`` (E, K, P) for each event's own; 0 for the
+    hyperparameters, which the likelihood does not see."""
+    return jnp.concatenate(
+        [
+            jnp.einsum("ekp,ek->p", Jg, dr),
+            jnp.einsum("ekp,ek->ep", Je, dr).ravel(),
+            jnp.zeros(n_hyper),
+            jnp.reshape(dls, (1,)),
+        ]
+    )
+
+
 def _log_cosh(u):
     return jnp.logaddexp(u, -u) - math.log(2.0)
 
@@ -211,10 +226,7 @@ class _EventTarget:
                 )
 
             value, (dr, dls) = jax.value_and_grad(ll, argnums=(0, 1))(r, log_s)
-            g_shared = jnp.einsum("ekp,ek->p", Jg, dr)
-            g_event = jnp.einsum("ekp,ek->ep", Je, dr).ravel()
-            grad = jnp.concatenate([g_shared, g_event, jnp.zeros(self.n_hyper), dls[None]])
-            return value, grad
+            return value, _block_arrow_gradient(Jg, Je, dr, self.n_hyper, dls)
 
         loglik = _with_gradient(loglik_and_grad)
 
@@ -306,14 +318,7 @@ class _EventTarget:
             lp, dlp = prior_value_and_grad(jnp.asarray(x))
             dR = np.zeros(r.shape)
             dR[mask] = np.asarray(dr)
-            grad = np.concatenate(
-                [
-                    np.einsum("ekp,ek->p", Jg, dR),
-                    np.einsum("ekp,ek->ep", Je, dR).ravel(),
-                    np.zeros(self.n_hyper),
-                    [float(dls)],
-                ]
-            )
+            grad = np.asarray(_block_arrow_gradient(Jg, Je, dR, self.n_hyper, dls))
             return -float(ll + lp), -(grad + np.asarray(dlp)), hessian(x, Jg, Je)
 
         # The chains start at the posterior mode, searched from the least-squares optimum
