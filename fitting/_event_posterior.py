@@ -307,8 +307,8 @@ class _EventTarget:
             H -= np.asarray(prior_hessian(jnp.asarray(x)))
             return 0.5 * (H + H.T)
 
-        def laplace(x, first=None):
-            """(−log posterior, its gradient, its Gauss–Newton Hessian) at x, from the
+        def value_and_gradient(x, first=None):
+            """(−log posterior, its gradient, the Jacobian blocks) at x, from the
             least-squares fit's compiled residuals and Jacobian (``first``: those at x,
             already computed); the value is +inf where a model slip does not re-stick."""
             r, Jg, Je, ok = first if first is not None else problem.blocks(x[: self.nt])
@@ -319,7 +319,13 @@ class _EventTarget:
             dR = np.zeros(r.shape)
             dR[mask] = np.asarray(dr)
             grad = np.asarray(_block_arrow_gradient(Jg, Je, dR, self.n_hyper, dls))
-            return -float(ll + lp), -(grad + np.asarray(dlp)), hessian(x, Jg, Je)
+            return -float(ll + lp), -(grad + np.asarray(dlp)), (Jg, Je)
+
+        def laplace(x, first=None):
+            """(−log posterior, its gradient, its Gauss–Newton Hessian) at x (as
+            ``value_and_gradient``)."""
+            f, grad, jac = value_and_gradient(x, first)
+            return (f, grad, None) if jac is None else (f, grad, hessian(x, *jac))
 
         # The chains start at the posterior mode, searched from the least-squares optimum
         # by ``_posterior_mode``. Where a slip slides on at the optimum the search cannot
@@ -356,7 +362,16 @@ class _EventTarget:
             value = loglik(x) + log_prior(x)
             return jnp.where(jnp.isnan(value), -jnp.inf, value)
 
+        def start_state(z):
+            """The log density and its gradient in z at one point from the least-squares
+            fit's compiled model (the chains' first state, ``_run_chains``); None where a
+            model slip does not re-stick there (the fit's residuals do not follow the
+            sampler's sliding continuation)."""
+            f, grad, _ = value_and_gradient(self.center + self.L @ z)
+            return None if grad is None else (-f, -(self.L.T @ grad))
+
         self.logdensity = logdensity
+        self.start_state = start_state
 
 
 #: Most Levenberg–Marquardt steps of the search for the posterior mode the chains start at.
@@ -491,6 +506,7 @@ def sample_event_posterior(
             say,
             devices,
             target_acceptance,
+            start_state=target.start_state,
         )
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T

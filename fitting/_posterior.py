@@ -330,6 +330,9 @@ class _Target:
     L: np.ndarray
     D: int
     sample_noise: bool
+    #: z -> (log density, its gradient in z) at one point, numpy, from the least-squares
+    #: fit's compiled model; None where that model cannot give them (see ``_run_chains``).
+    start_state: object = None
 
 
 def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
@@ -390,7 +393,27 @@ def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
         return jnp.where(jnp.isnan(value), -jnp.inf, value)
 
     logdensity = _forward_value_and_grad(log_density_z)
-    return _Target(logdensity, center, L, D, sample_noise)
+
+    # The same density at one point from the fit's compiled residuals and Jacobian (the
+    # chains' first state, see ``_run_chains``): the likelihood and priors given r, and the
+    # chain rule through J, so only this small function of (r, x) is compiled anew.
+    def given_residuals(r, x):
+        return _log_likelihood(r, x[-1] if sample_noise else jnp.zeros(()), loss) + log_prior(x)
+
+    given_residuals_grad = jax.jit(jax.value_and_grad(given_residuals, argnums=(0, 1)))
+
+    def start_state(z):
+        x = center + L @ z
+        try:
+            r, J = problem.value_and_jacobian(x[: theta_star.size])
+        except FloatingPointError:  # a Jacobian that is not finite there
+            return None
+        value, (dr, dx) = given_residuals_grad(jnp.asarray(r[real]), jnp.asarray(x))
+        grad_x = np.array(dx)
+        grad_x[: theta_star.size] += J[real].T @ np.asarray(dr)
+        return float(value), L.T @ grad_x
+
+    return _Target(logdensity, center, L, D, sample_noise, start_state)
 
 
 # ---------------------------------------------------------------------- sampler
@@ -467,7 +490,17 @@ def sample_posterior(
     # ---- warmup and sampling: one compiled chunk program, chains sharded over devices
     say = _Say(progress)
     run = _run_chains(
-        logdensity, D, chains, warmup, samples, seed, max_doublings, progress, say, devices
+        logdensity,
+        D,
+        chains,
+        warmup,
+        samples,
+        seed,
+        max_doublings,
+        progress,
+        say,
+        devices,
+        start_state=target.start_state,
     )
     z, lp, diverging, n_steps, accept = run.draws
 
@@ -585,6 +618,24 @@ def _chain_devices(devices, chains):
     return devices[:n]
 
 
+def _first_states(z0, start_state):
+    """The chains' first NUTS states at ``z0`` (chains, D) from ``start_state``, or None
+    when there is none or it fails (None, or a value or gradient that is not finite) at any
+    chain's starting point."""
+    if start_state is None:
+        return None
+    import blackjax.mcmc.hmc
+
+    got = [start_state(np.asarray(z, float)) for z in np.asarray(z0)]
+    if any(g is None or not (np.isfinite(g[0]) and np.all(np.isfinite(g[1]))) for g in got):
+        return None
+    return blackjax.mcmc.hmc.HMCState(
+        jnp.asarray(z0),
+        jnp.asarray([g[0] for g in got], jnp.float64),
+        jnp.asarray(np.stack([g[1] for g in got]), jnp.float64),
+    )
+
+
 def _run_chains(
     logdensity,
     D,
@@ -597,6 +648,7 @@ def _run_chains(
     say,
     devices=None,
     target_acceptance=0.8,
+    start_state=None,
 ):
     """Window adaptation and NUTS sampling of ``chains`` chains in whitened coordinates.
 
@@ -609,6 +661,16 @@ def _run_chains(
     within a group, one group per device (see the comment at the compilation below).
     ``target_acceptance``: the mean acceptance the dual averaging tunes the step size to
     (Stan's ``adapt_delta``; 0.8 as Stan and blackjax by default).
+
+    ``start_state``: z -> (log density, gradient) at one point, or None, computed without
+    compiling ``logdensity`` (from the least-squares fit's compiled model). When it gives
+    finite values at every chain's starting point they are the chains' first state;
+    otherwise the first state is ``blackjax.nuts.init``'s, which compiles the log density's
+    gradient once more, in a program of its own, besides the chunk (10–20 s on 2 cores).
+    Where the sampler's likelihood solves at coarser tolerances than the fit
+    (the event posterior), the first state's values are the fit's, a few 1e-6 of the noise
+    away: the first warmup step's acceptance sees that difference, and the draws, taken
+    after the warmup, do not.
     """
     import blackjax
     from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
@@ -667,9 +729,11 @@ def _run_chains(
     key = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.split(key)
     z0 = 0.5 * jax.random.normal(k_init, (chains, D))
-    # One compiled program (an eager vmap would run the log density op by op, compiling
-    # each operation and the model once more on its own).
-    states = jax.jit(jax.vmap(lambda x: blackjax.nuts.init(x, logdensity)))(z0)
+    states = _first_states(z0, start_state)
+    if states is None:
+        # One compiled program (an eager vmap would run the log density op by op, compiling
+        # each operation and the model once more on its own).
+        states = jax.jit(jax.vmap(lambda x: blackjax.nuts.init(x, logdensity)))(z0)
     da0 = jax.vmap(da_init)(jnp.ones(chains))
     mm0 = jax.vmap(lambda _: mm_init(D))(jnp.arange(chains))
     carry0 = (states, da0, mm0, jnp.ones(chains), jnp.ones((chains, D)))

@@ -90,6 +90,36 @@ def test_hdi_holds_truth_and_matches_gauss_newton(kinematics):
         assert abs(s["mean"][name] - TRUE[name]) < 0.3 * gn, name
 
 
+@pytest.mark.parametrize("loss", ["l2", "student-t"])
+def test_the_chains_first_state_is_the_sampler_s_density_and_gradient(tmp_path, loss):
+    """The chains' first state is assembled from the fit's compiled residuals and
+    Jacobian (so the sampler's density is compiled once, in the NUTS chunk): at the centre
+    and at whitened points 0.5 and 1 away it is the sampler's own log density and gradient
+    (jax.value_and_grad of the traced density), with σ known (l2) and with the noise scale
+    sampled (student-t), nuisance offsets included (measured: the same log density to the
+    last bit, the gradient within 1.4e-11 of its largest component)."""
+    import jax
+    import jax.numpy as jnp
+
+    from fitting._posterior import _build_target, _resolve_priors
+
+    problem = fitting.FitProblem(_write(tmp_path / "kin", _slip_curves()), FREE)
+    sample_noise = loss != "l2"
+    prior = _resolve_priors(FREE, None, sample_noise)
+    target = _build_target(problem, problem.theta0, loss, prior, sample_noise)
+    assert target.D == len(problem.theta0) + sample_noise
+    sampler = jax.jit(jax.value_and_grad(target.logdensity))
+    rng = np.random.default_rng(1)
+    worst_value = worst_grad = 0.0
+    for scale in (0.0, 0.5, 1.0):
+        z = scale * rng.standard_normal(target.D)
+        value, grad = target.start_state(z)
+        want_value, want_grad = (np.asarray(a) for a in sampler(jnp.asarray(z)))
+        worst_value = max(worst_value, abs(value - want_value) / abs(want_value))
+        worst_grad = max(worst_grad, np.abs(grad - want_grad).max() / np.abs(want_grad).max())
+    assert worst_value < 1e-14 and worst_grad < 1e-10, (worst_value, worst_grad)
+
+
 def test_diagnostics_are_reported_and_warned(kinematics):
     post, caught = kinematics
     s = post.summary
