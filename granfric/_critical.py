@@ -28,8 +28,9 @@ def _cond_extremum(t, y, args, **kwargs):
     return sign * _acceleration(t, y[0], y[1], d)
 
 
-def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096):
-    """Dimensionless (time, velocity) of the slip's first velocity minimum."""
+def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096, adjoint=None):
+    """Dimensionless (time, velocity) of the slip's first velocity minimum, and whether it
+    was found; ``adjoint``: diffrax's (default its reverse-mode one)."""
     term = diffrax.ODETerm(_slip_field)
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     event = diffrax.Event(_cond_extremum, optx.Newton(rtol=1e-13, atol=1e-14), direction=False)
@@ -51,6 +52,7 @@ def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096):
             event=event,
             max_steps=max_steps,
             throw=False,
+            adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
         )
         ok = ok & (sol.result == diffrax.RESULTS.event_occurred)
         t, y = sol.ts[-1], sol.ys[-1]
@@ -71,20 +73,20 @@ def _critical(params, k, M, g, rtol, atol, iterations):
         for tree, safe in ((params, _SAFE_PARAMS), (apparatus, _SAFE_APPARATUS))
     )
     d = to_dimensionless(params, apparatus)  # its `a` is overwritten below
-
-    def vmin(log_a, d=d):
-        return _first_velocity_minimum(_with_drive(d, jnp.exp(log_a)), rtol, atol)[1]
-
     # The bracketing iterations carry no derivative (see the Newton step below).
     d_fixed = jax.lax.stop_gradient(d)
 
     def vmin_fixed(log_a):
-        return vmin(log_a, d_fixed)
+        return _first_velocity_minimum(_with_drive(d_fixed, jnp.exp(log_a)), rtol, atol)[1]
 
+    # Each solve written here is traced and compiled on its own (the slip's two solves, each
+    # with its event root-find), and they are most of the program: so the two ends of the
+    # bracket share one vmapped call, and one forward-mode solve at the root gives all the
+    # rest (below).
     # Bracket in log(a): the slowest drive always re-sticks; the fastest never does.
     lo = jnp.log(jnp.asarray(1e-6) * d.F1 + 1e-12)
     hi = jnp.log(jnp.asarray(10.0) * (d.F0 + d.F1) + 1.0)
-    f_lo, f_hi = vmin_fixed(lo), vmin_fixed(hi)
+    f_lo, f_hi = jax.vmap(vmin_fixed)(jnp.stack([lo, hi]))
     bracketed = (f_lo < 0) & (f_hi > 0)
 
     def illinois(_, state):
@@ -104,15 +106,29 @@ def _critical(params, k, M, g, rtol, atol, iterations):
     state = jax.lax.stop_gradient((lo, hi, f_lo, f_hi, jnp.asarray(0)))
     lo, hi, f_lo, f_hi, _ = jax.lax.fori_loop(0, iterations, illinois, state)
     root = jax.lax.stop_gradient(jnp.where(jnp.abs(f_lo) < jnp.abs(f_hi), lo, hi))
-    # One Newton step at the converged root: its derivative is the implicit-function one,
-    # dV_c/dθ = −(∂v_min/∂θ)/(∂v_min/∂V).
-    slope = jax.lax.stop_gradient(jax.grad(vmin_fixed)(root))
-    log_a = root - vmin(root) / slope
+
+    # At the root, one solve in forward mode (diffrax.ForwardMode, 6 tangents; its program
+    # is a fraction of a reverse-mode one, whose while loops are checkpointed) gives v_min,
+    # its derivatives in log a and in the dimensionless law, and whether the minimum was
+    # found. One Newton step from the root then carries the implicit-function derivative
+    # dV_c/dθ = −(∂v_min/∂θ)/(∂v_min/∂V): v_min enters it as its first-order expansion in
+    # the law, equal to it in value, with the solve's derivatives as its own.
+    law = jnp.stack([d.b, d.alpha, d.F0, d.F1, d.n])
+
+    def at(x):
+        dd = Dimensionless(a=jnp.exp(x[0]), b=x[1], alpha=x[2], F0=x[3], F1=x[4], n=x[5])
+        _, v, found = _first_velocity_minimum(dd, rtol, atol, adjoint=diffrax.ForwardMode())
+        return v, (v, found)
+
+    x_root = jnp.concatenate([root[None], jax.lax.stop_gradient(law)])
+    dv, (v_root, found) = jax.jacfwd(at, has_aux=True)(x_root)
+    dv, v_root = jax.lax.stop_gradient((dv, v_root))
+    v_first_order = v_root + dv[1:] @ (law - jax.lax.stop_gradient(law))
+    log_a = root - v_first_order / dv[0]
     a_c = jnp.exp(log_a)
-    # The check that the minimum was found carries no derivative either: differentiating it
-    # would only add two more solves to every gradient's program.
-    _, _, ok = _first_velocity_minimum(_with_drive(d_fixed, jax.lax.stop_gradient(a_c)), rtol, atol)
-    good = valid & bracketed & ok
+    # The check that the minimum was found is this solve's, at the root: the Newton step
+    # moves log V from there by |v_min/slope|, which the bracketing has brought to rounding.
+    good = valid & bracketed & found
     return jnp.where(good, a_c * velocity_scale(apparatus), jnp.nan)
 
 
