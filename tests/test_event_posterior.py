@@ -24,6 +24,10 @@ import granfric as gf
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_event_posterior")
+
 G = 9.81
 # A rig and law whose slip from a small threshold does not re-stick (found on the Colas
 # k168_V1100 fit: α = 34 1/s, b = 1.18 kg/s, F0 = 0.264).

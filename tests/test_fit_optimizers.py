@@ -9,6 +9,10 @@ import pytest
 import fitting
 from fitting import FitProblem
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_fit_optimizers")
+
 DATA = Path(__file__).resolve().parent.parent / "data" / "synthetic"
 
 

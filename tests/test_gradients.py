@@ -11,6 +11,10 @@ import pytest
 
 import granfric as gf
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_gradients")
+
 OBSERVABLES = ("period", "amplitude", "v_max", "slip_duration", "dx_min")
 # About 10x the worst error measured (exact: 3.5e-5, d(amplitude)/dV, of a central difference
 # with step 1e-5; forward vs reverse mode: 3.5e-5).

@@ -7,6 +7,10 @@ import pytest
 
 import granfric as gf
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_plotting")
+
 P = gf.FrictionParams.paper()
 M = 0.0109
 UNIT = re.compile(r"\((m/s|N/m|µm|s)\)")

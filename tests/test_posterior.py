@@ -22,6 +22,10 @@ from helpers import assert_failed_diagnostics_are_warned
 import fitting
 from fitting._posterior import PosteriorWarning, Prior, parse_prior
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_posterior")
+
 TRUE = dict(alpha=90.0, b=0.6, F0=0.35, F1=0.30, n=2.0)
 M, G, K = 0.0109, 9.81, 134.7
 FREE = ("alpha", "b", "F0", "F1")

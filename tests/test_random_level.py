@@ -18,6 +18,10 @@ from recordings import synthetic_recording
 
 import fitting
 
+# Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
+# (--dist loadgroup), so they are computed once, not once per worker.
+pytestmark = pytest.mark.xdist_group("test_random_level")
+
 RIG = dict(k=168.0, M=0.0307, V=1e-4)
 TRUE = dict(alpha=98.0, b=0.73, F0=0.30, F1=0.12, F1_sd=0.02, F0_sd=0.02)
 NOISE = 1e-3
