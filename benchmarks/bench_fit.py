@@ -10,7 +10,10 @@
 2. Value and gradient of the loss against the loss alone, after compilation,
    requirement <= 5x. The gradient is Jᵀr from the forward-mode Jacobian (the solvers run
    with diffrax.ForwardMode); reverse mode through the exact solver was measured ~24x the
-   value on one trajectory (see docs/fitting.md).
+   value on one trajectory (see docs/fitting.md). The loss alone is timed from the
+   residual function compiled on its own (``FitProblem.residual_function``, what an
+   optimiser that compiles its own loop evaluates); ``FitProblem.residuals`` is also
+   printed: it runs the fit's one program, which computes the Jacobian too.
 
 ``--quick`` skips the run without cache and item 2 (a smoke test of the script).
 """
@@ -86,7 +89,16 @@ def bench_gradient(dataset, repeats=20):
             best = min(best, time.perf_counter() - t)
         return best
 
+    import jax
+
+    residual = jax.jit(problem.residual_function())
+    residual(theta).block_until_ready()
+
     def loss(th):
+        r = np.asarray(residual(th))
+        return 0.5 * r @ r
+
+    def loss_of_the_fit_program(th):
         r = problem.residuals(th)
         return 0.5 * r @ r
 
@@ -94,7 +106,8 @@ def bench_gradient(dataset, repeats=20):
         r, J = problem.value_and_jacobian(th)
         return 0.5 * r @ r, J.T @ r
 
-    return timed(loss), timed(loss_and_grad), problem.theta0.size
+    t_fit_program = timed(loss_of_the_fit_program)
+    return timed(loss), timed(loss_and_grad), problem.theta0.size, t_fit_program
 
 
 def main():
@@ -150,12 +163,13 @@ def main():
     )
     if args.quick:
         return
-    t_loss, t_grad, n_theta = bench_gradient(args.dataset)
+    t_loss, t_grad, n_theta, t_fit_program = bench_gradient(args.dataset)
     ratio = t_grad / t_loss
     print(
         f"loss alone: {1e3 * t_loss:.1f} ms; loss and gradient ({n_theta} columns, forward "
         f"mode): {1e3 * t_grad:.1f} ms; ratio {ratio:.2f} (requirement <= 5) "
-        f"{'PASS' if ratio <= 5 else 'FAIL'}"
+        f"{'PASS' if ratio <= 5 else 'FAIL'}; FitProblem.residuals (the fit's program, "
+        f"with its Jacobian): {1e3 * t_fit_program:.1f} ms"
     )
     print(f"end: {load()}")
 

@@ -305,26 +305,23 @@ class FitProblem:
         def residuals(theta, huber_scale, nuis_start, nuis_unit):
             return huber_residual(flat(raw(theta, xs, nuis_start, nuis_unit)), huber_scale)
 
-        def model(theta, xs, nuis_start, nuis_unit, huber_scale, with_jacobian):
-            """(r, J, blocks) at ``xs`` (the data x for residuals): J = ∂r/∂θ (forward mode)
-            when ``with_jacobian``, else zeros. One program for both, and for model values at
-            other x (plots, the nuisance search), so a process traces, compiles (and, with
-            the cache on, stores) one executable; the branch not taken does not run."""
+        def model(theta, xs, nuis_start, nuis_unit, huber_scale):
+            """(r, J, blocks) at ``xs`` (the data x for residuals), J = ∂r/∂θ in forward
+            mode. One program for residuals, Jacobians and model values at other x (plots,
+            the nuisance search), so a process traces, compiles (and, with the cache on,
+            stores) one executable. It always computes J: a program with a value-only branch
+            beside it compiled 19 % longer (23.7 s against 19.2 s for data/synthetic), and a
+            value with J costs about three values alone (its tangents batched), which an LM
+            fit pays only at rejected trial steps: an accepted trial's J is the one the next
+            step needs (``_call_model`` remembers it)."""
 
             def f(th):
                 out = raw(th, xs, nuis_start, nuis_unit)
                 r = huber_residual(flat(out), huber_scale)
                 return r, (r, out)
 
-            def value_and_jacobian(th):
-                J, (r, out) = jax.jacfwd(f, has_aux=True)(th)
-                return r, J, out
-
-            def value(th):
-                r, (_, out) = f(th)
-                return r, jnp.zeros((r.size, th.size), r.dtype), out
-
-            return jax.lax.cond(with_jacobian, value_and_jacobian, value, theta)
+            J, (r, out) = jax.jacfwd(f, has_aux=True)(theta)
+            return r, J, out
 
         args = (
             jnp.asarray(self.theta0, jnp.float64),
@@ -332,7 +329,6 @@ class FitProblem:
             self._nuis_start,
             self._nuis_unit,
             jnp.asarray(math.inf, jnp.float64),
-            jnp.asarray(False),
         )
         self._model = gf_exported.exported_jit(model, args, self._program_key(), "fit-model")
         self._residuals_traceable = residuals
@@ -362,14 +358,13 @@ class FitProblem:
     #: loss before and after the nuisance re-grid, the final Jacobian, the summaries).
     _MEMO_SIZE = 4
 
-    def _call_model(self, theta, huber_scale, with_jacobian, xs=None):
+    def _call_model(self, theta, huber_scale, xs=None):
         theta = np.asarray(theta, np.float64)
         key = None
         if xs is None:
             key = (
                 theta.tobytes(),
                 float(huber_scale),
-                bool(with_jacobian),
                 self._nuis_start.tobytes(),
                 self._nuis_unit.tobytes(),
             )
@@ -381,7 +376,6 @@ class FitProblem:
             self._nuis_start,
             self._nuis_unit,
             jnp.asarray(huber_scale, jnp.float64),
-            jnp.asarray(bool(with_jacobian)),
         )
         if key is not None:
             if len(self._memo) >= self._MEMO_SIZE:
@@ -397,7 +391,7 @@ class FitProblem:
         ``xs``: one array per family (its ``xs`` shape), the x at which model values are
         wanted; default the data x.
         """
-        out = self._call_model(theta, math.inf, False, xs)[2]
+        out = self._call_model(theta, math.inf, xs)[2]
         return {name: {k: np.asarray(v) for k, v in block.items()} for name, block in out.items()}
 
     def _flat(self, out) -> np.ndarray:
@@ -405,11 +399,10 @@ class FitProblem:
 
     def residuals(self, theta, huber_scale=None) -> np.ndarray:
         """Weighted residual vector at θ (Huber-transformed when ``huber_scale`` is given);
-        padding entries are 0. Computed by the one compiled model evaluation."""
-        r = self._flat(self.evaluate(theta))
-        if huber_scale is None or not math.isfinite(huber_scale):
-            return r
-        return np.asarray(huber_residual(jnp.asarray(r), float(huber_scale)))
+        padding entries are 0. Computed by the one compiled model evaluation, whose
+        Jacobian is remembered for :meth:`value_and_jacobian` at the same θ and scale."""
+        scale = math.inf if huber_scale is None else float(huber_scale)
+        return np.asarray(self._call_model(theta, scale)[0])
 
     def residual_function(self, huber_scale=None):
         """The weighted residual vector as a traceable JAX function θ -> r, for optimisers
@@ -422,7 +415,7 @@ class FitProblem:
     def value_and_jacobian(self, theta, huber_scale=None):
         """(r, J): weighted residuals and their Jacobian ∂r/∂θ (forward mode), numpy."""
         scale = math.inf if huber_scale is None else float(huber_scale)
-        r, J, _ = self._call_model(theta, scale, True)
+        r, J, _ = self._call_model(theta, scale)
         r, J = np.asarray(r), np.asarray(J)
         # The solvers' derivative checks are off (granfric._checks): a non-finite derivative
         # arrives here as NaN or inf, and is refused with the parameters it occurred at.
