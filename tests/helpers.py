@@ -130,3 +130,23 @@ def assert_failed_diagnostics_are_warned(summary, messages, names, chains):
         if summary["ess_bulk"][name] < 100 * chains:
             assert any(f"effective draws of {name}" in m for m in messages), (name, messages)
     assert (summary["divergences"] > 0) == any("divergent" in m for m in messages), messages
+
+
+def first_state_errors(target, scales=(0.0, 0.5, 1.0), seed=1):
+    """Largest relative differences, over whitened points z at ``scales`` from the centre,
+    between a posterior target's first NUTS state (``target.start_state``, assembled from
+    the fit's compiled model) and jax.value_and_grad of its traced ``logdensity``: (in the
+    log density, in the gradient relative to its largest component)."""
+    import jax
+    import jax.numpy as jnp
+
+    sampler = jax.jit(jax.value_and_grad(target.logdensity))
+    rng = np.random.default_rng(seed)
+    worst_value = worst_grad = 0.0
+    for scale in scales:
+        z = scale * rng.standard_normal(target.D)
+        value, grad = target.start_state(z)
+        want_value, want_grad = (np.asarray(a) for a in sampler(jnp.asarray(z)))
+        worst_value = max(worst_value, abs(value - want_value) / abs(want_value))
+        worst_grad = max(worst_grad, np.abs(grad - want_grad).max() / np.abs(want_grad).max())
+    return worst_value, worst_grad

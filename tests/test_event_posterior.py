@@ -14,7 +14,7 @@ import warnings
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import assert_failed_diagnostics_are_warned
+from helpers import assert_failed_diagnostics_are_warned, first_state_errors
 from recordings import synthetic_recording
 from scipy.integrate import solve_ivp
 
@@ -233,10 +233,8 @@ def test_the_chains_first_state_is_the_sampler_s_density_and_gradient(synthetic)
     residuals and Jacobian (so the sampler's density is compiled once, in the NUTS chunk):
     at the centre and at whitened points 0.5 and 1 away it is the sampler's own log density
     and gradient (jax.value_and_grad through the sliding-continuation likelihood), here at
-    the fit's tolerances, where the two differ only by rounding (measured: 2.9e-11 in the
+    the fit's tolerances, where the two differ only by rounding (measured: 5.3e-14 of the
     log density, 9.2e-11 of the largest gradient component)."""
-    import jax
-
     from fitting._event_posterior import _EventTarget, default_event_priors
 
     rec, fit, _, _ = synthetic
@@ -250,16 +248,8 @@ def test_the_chains_first_state_is_the_sampler_s_density_and_gradient(synthetic)
         float(options.rtol),
         float(options.atol),
     )
-    sampler = jax.jit(jax.value_and_grad(target.logdensity))
-    rng = np.random.default_rng(1)
-    worst_value = worst_grad = 0.0
-    for scale in (0.0, 0.5, 1.0):
-        z = scale * rng.standard_normal(target.D)
-        value, grad = target.start_state(z)
-        want_value, want_grad = (np.asarray(a) for a in sampler(jnp.asarray(z)))
-        worst_value = max(worst_value, abs(value - want_value))
-        worst_grad = max(worst_grad, np.abs(grad - want_grad).max() / np.abs(want_grad).max())
-    assert worst_value < 3e-10 and worst_grad < 1e-9, (worst_value, worst_grad)
+    worst_value, worst_grad = first_state_errors(target)
+    assert worst_value < 5e-13 and worst_grad < 9e-10, (worst_value, worst_grad)
 
 
 def _curve_problem():

@@ -17,7 +17,7 @@ import arviz as az
 import numpy as np
 import pytest
 import reference as ref
-from helpers import assert_failed_diagnostics_are_warned
+from helpers import assert_failed_diagnostics_are_warned, first_state_errors
 
 import fitting
 from fitting._posterior import PosteriorWarning, Prior, parse_prior
@@ -102,8 +102,6 @@ def test_the_chains_first_state_is_the_sampler_s_density_and_gradient(tmp_path, 
     (jax.value_and_grad of the traced density), with σ known (l2) and with the noise scale
     sampled (student-t), nuisance offsets included (measured: the same log density to the
     last bit, the gradient within 1.4e-11 of its largest component)."""
-    import jax
-    import jax.numpy as jnp
 
     from fitting._posterior import _build_target, _resolve_priors
 
@@ -112,15 +110,7 @@ def test_the_chains_first_state_is_the_sampler_s_density_and_gradient(tmp_path, 
     prior = _resolve_priors(FREE, None, sample_noise)
     target = _build_target(problem, problem.theta0, loss, prior, sample_noise)
     assert target.D == len(problem.theta0) + sample_noise
-    sampler = jax.jit(jax.value_and_grad(target.logdensity))
-    rng = np.random.default_rng(1)
-    worst_value = worst_grad = 0.0
-    for scale in (0.0, 0.5, 1.0):
-        z = scale * rng.standard_normal(target.D)
-        value, grad = target.start_state(z)
-        want_value, want_grad = (np.asarray(a) for a in sampler(jnp.asarray(z)))
-        worst_value = max(worst_value, abs(value - want_value) / abs(want_value))
-        worst_grad = max(worst_grad, np.abs(grad - want_grad).max() / np.abs(want_grad).max())
+    worst_value, worst_grad = first_state_errors(target)
     assert worst_value < 1e-14 and worst_grad < 1e-10, (worst_value, worst_grad)
 
 
