@@ -495,8 +495,7 @@ def sample_event_posterior(
     with status_reported_checks():
         target = _EventTarget(problem, fit_result.theta, loss, prior, rtol, atol)
         run = _run_chains(
-            target.logdensity,
-            target.D,
+            target,
             chains,
             warmup,
             samples,
@@ -506,7 +505,6 @@ def sample_event_posterior(
             say,
             devices,
             target_acceptance,
-            start_state=target.start_state,
         )
     z, lp, diverging, n_steps, accept = run.draws
     x = target.center + z @ target.L.T

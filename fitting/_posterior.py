@@ -379,11 +379,12 @@ def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
             lp = lp + noise_prior.logpdf(x[-1])
         return lp
 
+    def given_residuals(r, x):
+        """The log posterior at x given the real residuals r there."""
+        return _log_likelihood(r, x[-1] if sample_noise else jnp.zeros(()), loss) + log_prior(x)
+
     def log_posterior_x(x):
-        theta = x[: theta_star.size]
-        log_s = x[-1] if sample_noise else jnp.zeros(())
-        r = residual(theta)[real_j]
-        return _log_likelihood(r, log_s, loss) + log_prior(x)
+        return given_residuals(residual(x[: theta_star.size])[real_j], x)
 
     def to_x(z):
         return center_j + L_j @ z
@@ -395,11 +396,8 @@ def _build_target(problem, theta_star, loss, prior, sample_noise) -> _Target:
     logdensity = _forward_value_and_grad(log_density_z)
 
     # The same density at one point from the fit's compiled residuals and Jacobian (the
-    # chains' first state, see ``_run_chains``): the likelihood and priors given r, and the
-    # chain rule through J, so only this small function of (r, x) is compiled anew.
-    def given_residuals(r, x):
-        return _log_likelihood(r, x[-1] if sample_noise else jnp.zeros(()), loss) + log_prior(x)
-
+    # chains' first state, see ``_run_chains``): the density given r, and the chain rule
+    # through J, so only this small function of (r, x) is compiled anew.
     given_residuals_grad = jax.jit(jax.value_and_grad(given_residuals, argnums=(0, 1)))
 
     def start_state(z):
@@ -484,24 +482,11 @@ def sample_posterior(
     prior = _resolve_priors(free, priors, sample_noise)
 
     target = _build_target(problem, theta_star, loss, prior, sample_noise)
-    logdensity, D = target.logdensity, target.D
     center, L = target.center, target.L
 
     # ---- warmup and sampling: one compiled chunk program, chains sharded over devices
     say = _Say(progress)
-    run = _run_chains(
-        logdensity,
-        D,
-        chains,
-        warmup,
-        samples,
-        seed,
-        max_doublings,
-        progress,
-        say,
-        devices,
-        start_state=target.start_state,
-    )
+    run = _run_chains(target, chains, warmup, samples, seed, max_doublings, progress, say, devices)
     z, lp, diverging, n_steps, accept = run.draws
 
     # ---- back to physical parameters, ArviZ
@@ -637,8 +622,7 @@ def _first_states(z0, start_state):
 
 
 def _run_chains(
-    logdensity,
-    D,
+    target,
     chains,
     warmup,
     samples,
@@ -648,9 +632,11 @@ def _run_chains(
     say,
     devices=None,
     target_acceptance=0.8,
-    start_state=None,
 ):
     """Window adaptation and NUTS sampling of ``chains`` chains in whitened coordinates.
+
+    ``target``: the sampled density (``_Target``, ``_EventTarget``): its ``logdensity`` of
+    z, dimension ``D`` and ``start_state``.
 
     The adaptation is Stan's (blackjax's ``build_schedule`` windows; dual averaging of the
     step size towards acceptance 0.8, a diagonal inverse mass matrix from each slow window's
@@ -662,9 +648,9 @@ def _run_chains(
     ``target_acceptance``: the mean acceptance the dual averaging tunes the step size to
     (Stan's ``adapt_delta``; 0.8 as Stan and blackjax by default).
 
-    ``start_state``: z -> (log density, gradient) at one point, or None, computed without
-    compiling ``logdensity`` (from the least-squares fit's compiled model). When it gives
-    finite values at every chain's starting point they are the chains' first state;
+    ``target.start_state``: z -> (log density, gradient) at one point, or None, computed
+    without compiling ``logdensity`` (from the least-squares fit's compiled model). When it
+    gives finite values at every chain's starting point they are the chains' first state;
     otherwise the first state is ``blackjax.nuts.init``'s, which compiles the log density's
     gradient once more, in a program of its own, besides the chunk (10–20 s on 2 cores).
     Where the sampler's likelihood solves at coarser tolerances than the fit
@@ -674,6 +660,8 @@ def _run_chains(
     """
     import blackjax
     from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
+
+    logdensity, D = target.logdensity, target.D
     from blackjax.adaptation.step_size import dual_averaging_adaptation
     from blackjax.adaptation.window_adaptation import build_schedule
 
@@ -729,7 +717,7 @@ def _run_chains(
     key = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.split(key)
     z0 = 0.5 * jax.random.normal(k_init, (chains, D))
-    states = _first_states(z0, start_state)
+    states = _first_states(z0, target.start_state)
     if states is None:
         # One compiled program (an eager vmap would run the log density op by op, compiling
         # each operation and the model once more on its own).
