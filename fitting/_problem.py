@@ -394,9 +394,6 @@ class FitProblem:
         out = self._call_model(theta, math.inf, xs)[2]
         return {name: {k: np.asarray(v) for k, v in block.items()} for name, block in out.items()}
 
-    def _flat(self, out) -> np.ndarray:
-        return np.concatenate([np.ravel(out[fam.name]["r"]) for fam in self.families])
-
     def residuals(self, theta, huber_scale=None) -> np.ndarray:
         """Weighted residual vector at θ (Huber-transformed when ``huber_scale`` is given);
         padding entries are 0. Computed by the one compiled model evaluation, whose
