@@ -28,7 +28,9 @@ def _cond_extremum(t, y, args, **kwargs):
     return sign * _acceleration(t, y[0], y[1], d)
 
 
-def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096, adjoint=None):
+def _first_velocity_minimum(
+    d: Dimensionless, rtol, atol, max_steps=4096, adjoint=diffrax.RecursiveCheckpointAdjoint()
+):
     """Dimensionless (time, velocity) of the slip's first velocity minimum, and whether it
     was found; ``adjoint``: diffrax's (default its reverse-mode one)."""
     term = diffrax.ODETerm(_slip_field)
@@ -52,7 +54,7 @@ def _first_velocity_minimum(d: Dimensionless, rtol, atol, max_steps=4096, adjoin
             event=event,
             max_steps=max_steps,
             throw=False,
-            adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
+            adjoint=adjoint,
         )
         ok = ok & (sol.result == diffrax.RESULTS.event_occurred)
         t, y = sol.ts[-1], sol.ys[-1]
