@@ -99,9 +99,20 @@ def test_reverse_mode_grad_through_a_batch_holding_an_invalid_point():
     np.testing.assert_allclose(g_mixed, g_valid, rtol=1e-12)
 
 
+#: The paper's friction law as a batch of two, every field batched: the tests below that
+#: vmap a friction law over two points build theirs from it inside vmap, so they share one
+#: compiled program (the batched inputs of a jit inside vmap are part of its signature).
+PAIR = {name: jnp.full(2, getattr(P, name)) for name in ("alpha", "b", "F0", "F1", "n")}
+
+
+def _cycles_of_laws(fields, apparatus):
+    """Cycles of the friction laws built, inside vmap, from a batch of their fields."""
+    return jax.vmap(lambda f: gf.stick_slip_cycle(gf.FrictionParams(**f), apparatus))(fields)
+
+
 def test_invalid_friction_point_flagged_in_batch():
     alphas = jnp.array([146.99, -1.0])
-    batch = jax.vmap(lambda a: _cycle_at(134.7, 113.33e-6, a))(alphas)
+    batch = _cycles_of_laws(PAIR | {"alpha": alphas}, gf.Apparatus.paper_fig2())
     assert list(np.asarray(batch.status)) == [0, 1]
 
 
@@ -137,16 +148,12 @@ def test_trajectories_vmap():
 def test_invalid_friction_law_in_vmap_and_sweep_is_flagged(field, bad):
     """b < 0, n = 0 and F0 + F1 = 0 (with F1 = 0) cannot be built concretely; inside vmap, or
     in a batch changed with eqx.tree_at (which skips the check), they are flagged."""
-
-    def law(value):
-        fields = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0) | {field: value}
-        if field == "F0":
-            fields["F1"] = 0.0
-        return gf.FrictionParams(**fields)
-
     values = jnp.array([0.392 if field == "b" else 2.0 if field == "n" else 0.44, bad])
+    fields = PAIR | {field: values}
+    if field == "F0":
+        fields["F1"] = jnp.zeros(2)
     app = gf.Apparatus.paper_fig2()
-    batch = jax.vmap(lambda x: gf.stick_slip_cycle(law(x), app))(values)
+    batch = _cycles_of_laws(fields, app)
     assert list(np.asarray(batch.status)) == [0, 1]
     assert np.isfinite(float(batch.dx_steady[0])) and np.isnan(float(batch.dx_steady[1]))
     two = gf.FrictionParams(
