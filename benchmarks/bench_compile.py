@@ -17,6 +17,11 @@ Programs:
 - ``cycle gradient``: ``jax.grad`` of the period of ``stick_slip_cycle`` in α (reverse mode).
 - ``event model``: residuals and Jacobian blocks of an event fit on 4 slips of the
   recording k168_V1100 of data/colas2019 (``fitting.EventProblem``, a level per slip).
+
+``--gradient-cache`` measures instead what the persistent cache gives an eager
+``jax.grad`` of the period (as a notebook calls it): the first call in a process with an
+empty cache, then in a second process with the cache the first one filled, ``--repeats``
+pairs, each in a fresh cache directory.
 """
 
 from __future__ import annotations
@@ -113,12 +118,62 @@ def run(program: str, own_loop: bool) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+_EAGER_GRAD = """
+import sys, time
+import jax
+jax.config.update("jax_enable_x64", True)
+import granfric as gf
+gf.enable_compilation_cache()
+p = gf.FrictionParams.paper()
+a = gf.Apparatus.paper_fig2()
+def period(alpha):
+    q = gf.FrictionParams(alpha=alpha, b=p.b, F0=p.F0, F1=p.F1, n=p.n)
+    return gf.stick_slip_cycle(q, a).period
+t = time.perf_counter()
+jax.block_until_ready(jax.grad(period)(p.alpha))
+print(time.perf_counter() - t)
+"""
+
+
+def gradient_cache(repeats: int) -> None:
+    import tempfile
+
+    cold, warm = [], []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as cache:
+            env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+            env["GRANFRIC_CACHE_DIR"] = cache
+            for times in (cold, warm):
+                proc = subprocess.run(
+                    [sys.executable, "-c", _EAGER_GRAD],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    check=True,
+                    cwd=ROOT,
+                )
+                times.append(float(proc.stdout.strip().splitlines()[-1]))
+    print(
+        f"first eager jax.grad of the period: {np.median(cold):.2f} s with an empty cache, "
+        f"{np.median(warm):.2f} s in a second process ({np.median(warm) / np.median(cold):.2f}x;"
+        f" medians of {repeats})"
+    )
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="processes per configuration")
     parser.add_argument("--only", choices=sorted(_PROGRAMS), help="one program")
+    parser.add_argument(
+        "--gradient-cache",
+        action="store_true",
+        help="time an eager jax.grad with an empty and with a filled cache instead",
+    )
     args = parser.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.2f}", flush=True)
+    if args.gradient_cache:
+        gradient_cache(args.repeats)
+        return
     rows = []
     for program in [args.only] if args.only else list(_PROGRAMS):
         runs = {False: [], True: []}

@@ -19,7 +19,9 @@ checks there are none), and why nothing is lost:
   as fits use it): it fires only when the tangent of the event time is not finite, and
   then that point's derivative is already NaN or inf, for that point alone (with the check
   on, the whole batch raised). Callers check finiteness (``FitProblem.value_and_jacobian``
-  raises on a non-finite Jacobian).
+  raises on a non-finite Jacobian). In reverse mode JAX builds that derivative after the
+  public function returned, outside the block; the exact solver's slip (``_exact._slip``)
+  is therefore a custom VJP whose backward pass enters the block itself.
 """
 
 from __future__ import annotations

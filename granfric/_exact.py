@@ -236,6 +236,54 @@ def _horizon(d: Dimensionless):
 
 
 def _slip(d: Dimensionless, opts: SolverOptions):
+    """One slip from onset (:func:`_slip_solve`), with its reverse-mode derivative traced
+    with the libraries' runtime checks off (``_checks.status_reported_checks``).
+
+    The public functions trace the solve itself inside ``status_reported_checks``, but JAX
+    builds a reverse-mode derivative later, when the caller's ``jax.grad`` transposes it:
+    outside that block. The transpose of the event time's implicit derivative (optimistix,
+    through lineax) then carried lineax's check as a host callback, which kept every
+    ``jax.grad`` of the exact solver out of JAX's persistent cache and would raise for a
+    whole batch at one bad point. With the default adjoint (``RecursiveCheckpointAdjoint``,
+    which has no forward mode anyway) the slip is a custom VJP whose forward and backward
+    passes both run inside the block; other adjoints (``ForwardMode`` for the fits) keep
+    the plain function, so forward mode still passes through.
+    """
+    if type(opts.adjoint) is diffrax.RecursiveCheckpointAdjoint:
+        return _slip_checks_off_in_reverse(d, opts)
+    return _slip_solve(d, opts)
+
+
+@eqx.filter_custom_vjp
+def _slip_checks_off_in_reverse(d, opts):
+    return _slip_solve(d, opts)
+
+
+@_slip_checks_off_in_reverse.def_fwd
+def _slip_fwd(perturbed, d, opts):
+    del perturbed
+    with status_reported_checks():
+        out, vjp = eqx.filter_vjp(lambda d_: _slip_solve(d_, opts), d)
+    return out, (out, vjp)
+
+
+@_slip_checks_off_in_reverse.def_bwd
+def _slip_bwd(residuals, g, perturbed, d, opts):
+    del perturbed, d, opts
+    out, vjp = residuals
+    # filter_vjp wants a cotangent for every floating output; the custom VJP gives None
+    # for those not differentiated, and for the integer ones (which take None).
+    ct = jax.tree.map(
+        lambda o, c: (jnp.zeros_like(o) if c is None else c) if eqx.is_inexact_array(o) else None,
+        out,
+        g,
+        is_leaf=lambda x: x is None,
+    )
+    with status_reported_checks():
+        return vjp(ct)[0]
+
+
+def _slip_solve(d: Dimensionless, opts: SolverOptions):
     """Integrate one slip from onset; return the event-derived quantities (dimensionless).
 
     Each segment ends at the first event diffrax reports. diffrax gives precedence by order

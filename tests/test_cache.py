@@ -162,6 +162,22 @@ def test_compiled_solvers_and_their_derivatives_have_no_host_callbacks():
     assert "callback" not in text
 
 
+def test_reverse_mode_derivatives_of_the_exact_solver_have_no_host_callbacks():
+    """``jax.grad`` of the event-driven solver with its default adjoint: JAX builds the
+    derivative after the call returned, so the checks must be off in it too (``_slip`` in
+    granfric/_exact.py, which every exact function solves its slips with: here alone and
+    vmapped over events). With one callback (lineax's, in the transposed event-time
+    derivative) no ``jax.grad`` of them was ever stored in the persistent cache."""
+    app = gf.Apparatus.paper_fig2()
+
+    def total(alpha):
+        law = gf.FrictionParams(alpha=alpha, b=0.392, F0=0.44, F1=0.22)
+        slips = gf.slips_from_thresholds(law, app, jnp.array([0.2, 0.25]))
+        return gf.stick_slip_cycle(law, app).period + slips.drop.sum()
+
+    assert _lowered_text(jax.grad(total), 146.99).count("callback") == 0
+
+
 def test_checked_file_cache_drops_bad_entries_and_prunes(tmp_path, monkeypatch):
     from granfric import _cache
 
