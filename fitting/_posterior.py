@@ -660,10 +660,10 @@ def _run_chains(
     """
     import blackjax
     from blackjax.adaptation.mass_matrix import mass_matrix_adaptation
-
-    logdensity, D = target.logdensity, target.D
     from blackjax.adaptation.step_size import dual_averaging_adaptation
     from blackjax.adaptation.window_adaptation import build_schedule
+
+    logdensity, D = target.logdensity, target.D
 
     da_init, da_update, da_final = dual_averaging_adaptation(target_acceptance)
     mm_init, mm_update, mm_final = mass_matrix_adaptation(True)
