@@ -475,7 +475,7 @@ def sample_event_posterior(
         :class:`fitting.PosteriorWarning` and listed in ``warnings``.
     """
     t_begin = time.monotonic()
-    _check_sampler_args(loss, chains, samples, warmup)
+    _check_sampler_args(loss, chains, samples, warmup, max_doublings)
     SolverOptions(rtol=rtol, atol=atol)  # refuses a tolerance that is not > 0, naming it
     if not (isinstance(target_acceptance, int | float) and 0.0 < target_acceptance < 1.0):
         raise ValueError(f"target_acceptance must be a number in (0, 1), got {target_acceptance!r}")

@@ -69,6 +69,8 @@ RHAT_MAX = 1.01
 ESS_PER_CHAIN_MIN = 100
 #: Shortest warmup holding Stan's default adaptation windows (75 + 25 + 50 steps).
 WARMUP_MIN = 150
+#: Largest NUTS tree-depth limit accepted (2**15 − 1 leapfrog steps per draw at most).
+MAX_DOUBLINGS_LIMIT = 15
 LOSSES = ("l2", "huber", "student-t")
 
 
@@ -279,13 +281,20 @@ def _log_likelihood(r, log_s, loss):
     return -jnp.sum(terms) - r.size * log_s
 
 
-def _check_sampler_args(loss, chains, samples, warmup) -> None:
+def _check_sampler_args(loss, chains, samples, warmup, max_doublings=8) -> None:
     """The samplers' common settings, refused with a clear error before any work."""
     if loss not in LOSSES:
         raise ValueError(f"loss must be one of {', '.join(LOSSES)}, got {loss!r}")
     for name, value, low in (("chains", chains, 1), ("samples", samples, 4), ("warmup", warmup, 0)):
         if not (isinstance(value, int | np.integer) and value >= low):
             raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if not (
+        isinstance(max_doublings, int | np.integer) and 1 <= max_doublings <= MAX_DOUBLINGS_LIMIT
+    ):
+        raise ValueError(
+            f"max_doublings must be an integer from 1 to {MAX_DOUBLINGS_LIMIT}, "
+            f"got {max_doublings!r}"
+        )
 
 
 def _with_gradient(value_and_grad, value=None):
@@ -451,7 +460,10 @@ def sample_posterior(
         samples: draws kept per chain.
         warmup: window-adaptation steps per chain (discarded).
         seed: seed of the chains.
-        max_doublings: NUTS tree-depth limit (at most 2**max_doublings leapfrog steps).
+        max_doublings: NUTS tree-depth limit, 1 to ``MAX_DOUBLINGS_LIMIT`` (at most
+            2**max_doublings − 1 leapfrog steps per draw; Stan's ``max_treedepth``). A lower
+            limit bounds the cost of each step, most of all early in a short warmup, where
+            the step size and mass matrix are not yet adapted and trees run to the limit.
         fit_result: a finished least-squares fit of the same problem (skips the fit).
         problem: a prebuilt :class:`fitting.FitProblem` (reuses its compiled functions).
         progress: progress bars on stderr (tqdm).
@@ -468,7 +480,7 @@ def sample_posterior(
     from ._problem import DEFAULT_FREE, FitProblem
 
     t_begin = time.monotonic()
-    _check_sampler_args(loss, chains, samples, warmup)
+    _check_sampler_args(loss, chains, samples, warmup, max_doublings)
     free = tuple(DEFAULT_FREE if free is None else free)
     if problem is None:
         problem = FitProblem(dataset, free, init, method=method)

@@ -205,6 +205,10 @@ def test_unknown_prior_and_bad_settings_are_refused(synthetic):
         fitting.sample_event_posterior(recs, [rec["events"]], priors={"F2": "lognormal(1, 2)"})
     with pytest.raises(ValueError, match="chains must be an integer >= 1, got 0"):
         fitting.sample_event_posterior(recs, [rec["events"]], chains=0)
+    for bad in (0, 16, 4.0):
+        match = rf"max_doublings must be an integer from 1 to 15, got {bad!r}"
+        with pytest.raises(ValueError, match=match):
+            fitting.sample_event_posterior(recs, [rec["events"]], max_doublings=bad)
     with pytest.raises(ValueError, match=r"rtol = 0.0 is invalid: expected a finite value > 0"):
         fitting.sample_event_posterior(recs, [rec["events"]], rtol=0.0)
     for bad in (1.0, 0.0, "0.9"):
@@ -349,7 +353,7 @@ def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
     out = tmp_path / "out"
     argv = ["fit", str(data), "--events", "--random-F0", "--posterior", "--json", "--quiet"]
     argv += ["--out", str(out)]
-    argv += ["--chains", "2", "--samples", "20", "--warmup", "20"]
+    argv += ["--chains", "2", "--samples", "20", "--warmup", "20", "--max-doublings", "4"]
     argv += ["--prior", "F1_sd=lognormal(0.02, 3)"]
     assert main(argv) == 0
     captured = capsys.readouterr()
@@ -357,6 +361,8 @@ def test_cli_events_posterior_writes_draws_and_warns(tmp_path, capsys):
     post = report["posterior"]
     assert set(report["params"]) == {"alpha", "b"} and report["level"]["F0_sd"] > 0
     assert post["draws"] == 40 and post["priors"]["F1_sd"] == "lognormal(0.02, 3)"
+    assert post["settings"]["max_doublings"] == 4
+    assert post["timings"]["leapfrog_per_warmup_step"] <= 15  # 2**4 - 1
     assert set(post["hdi_95"]) == {"alpha", "b", "F0", "F0_sd", "F1", "F1_sd", "noise_scale"}
     assert "warmup of 20 steps is shorter than the 150" in captured.err
     idata = arviz.from_netcdf(out / "posterior.nc")

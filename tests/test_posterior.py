@@ -202,6 +202,8 @@ def test_prior_logpdf_is_the_density_of_log_p():
         (["--posterior", "--prior", "alpha"], "expected name=dist"),
         (["--posterior", "--prior", "gamma=lognormal(1,3)"], "not sampled"),
         (["--posterior", "--chains", "0"], "--chains"),
+        (["--posterior", "--max-doublings", "0"], "--max-doublings"),
+        (["--posterior", "--max-doublings", "16"], "--max-doublings"),
         (["--posterior", "--samples", "2"], "--samples"),
         (["--loss", "student-t"], "needs --posterior"),
     ],
@@ -247,7 +249,9 @@ def test_log_likelihood_is_the_stated_density(loss):
 
 def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsys):
     """End to end: `granfric fit --posterior --loss student-t --json --out` on one curve;
-    a run this short must warn (too few effective draws) on stderr, not hide it."""
+    a run this short must warn (too few effective draws) on stderr, not hide it. Trees of
+    depth 4 at most: in a warmup this short, most of the time would go to trees of depth 8
+    (docs/fitting.md, "Tree depth")."""
     import json
 
     import arviz
@@ -258,10 +262,13 @@ def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsy
     out = tmp_path / "out"
     argv = ["fit", str(tmp_path / "d"), "--posterior", "--loss", "student-t", "--json"]
     argv += ["--quiet", "--chains", "2", "--samples", "20", "--warmup", "20", "--out", str(out)]
+    argv += ["--max-doublings", "4"]
     assert main(argv) == 0
     captured = capsys.readouterr()
     post = json.loads(captured.out)["posterior"]
     assert post["draws"] == 40 and post["settings"]["loss"] == "student-t"
+    assert post["settings"]["max_doublings"] == 4
+    assert post["timings"]["leapfrog_per_draw"] <= 15  # 2**4 - 1
     assert post["noise_scale_sampled"]  # not l2: s is sampled
     for key in ("mean", "sd", "hdi_95", "prior_95", "rhat", "ess_bulk"):
         assert set(post[key]) == {*FREE, "noise_scale"}, key

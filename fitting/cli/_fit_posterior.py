@@ -5,7 +5,13 @@ from __future__ import annotations
 import sys
 import warnings
 
-from .._posterior import PosteriorWarning, Prior, parse_prior, sample_posterior
+from .._posterior import (
+    MAX_DOUBLINGS_LIMIT,
+    PosteriorWarning,
+    Prior,
+    parse_prior,
+    sample_posterior,
+)
 from ._common import UsageError
 
 
@@ -35,6 +41,10 @@ def check_cli_args(args, free, extra=("noise_scale",)) -> None:
             raise ValueError(f"--{flag} must be >= {low}, got {value}")
     if args.warmup < 0:
         raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
+    if not 1 <= args.max_doublings <= MAX_DOUBLINGS_LIMIT:
+        raise ValueError(
+            f"--max-doublings must be from 1 to {MAX_DOUBLINGS_LIMIT}, got {args.max_doublings}"
+        )
     _cli_priors(args.prior, free, extra)
 
 
@@ -64,6 +74,7 @@ def _sample(sampler, args, prog, priors, fit_result, problem, *data):
             samples=args.samples,
             warmup=args.warmup,
             seed=args.seed,
+            max_doublings=args.max_doublings,
             fit_result=fit_result,
             problem=problem,
             progress=not args.quiet,

@@ -82,6 +82,12 @@ def add_parser(sub) -> None:
     post.add_argument("--samples", type=int, default=500, help="draws per chain, default 500")
     post.add_argument("--warmup", type=int, default=500, help="adaptation steps, default 500")
     post.add_argument(
+        "--max-doublings",
+        type=int,
+        default=8,
+        help="NUTS tree-depth limit: at most 2**N - 1 leapfrog steps per draw, default 8",
+    )
+    post.add_argument(
         "--prior",
         action="append",
         metavar="NAME=DIST(A,B)",
