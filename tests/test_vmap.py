@@ -59,15 +59,6 @@ def test_jit_of_a_user_function():
     assert np.isclose(float(f(113.33e-6)), float(_cycle_at(134.7, 113.33e-6, 146.99).period))
 
 
-def test_grad_through_vmap():
-    def total_period(alpha):
-        Vs = jnp.array([50e-6, 113.33e-6])
-        return jnp.sum(jax.vmap(lambda V: _cycle_at(134.7, V, alpha).period)(Vs))
-
-    g = jax.grad(total_period)(146.99)
-    h = 1e-3
-    fd = (total_period(146.99 + h) - total_period(146.99 - h)) / (2 * h)
-    np.testing.assert_allclose(float(g), float(fd), rtol=1e-4)
 
 
 def test_invalid_point_in_a_batch_is_flagged_not_fatal():
@@ -88,6 +79,22 @@ def test_invalid_point_in_a_batch_is_flagged_not_fatal():
 def _grad_of_masked_total_period(alpha, ks):
     c = jax.vmap(lambda k: _cycle_at(k, 113.33e-6, alpha))(ks)
     return jnp.sum(jnp.where(c.status == 0, c.period, 0.0))
+
+
+def test_grad_through_vmap():
+    """Reverse mode through a vmapped batch of cycles (the compiled gradient below, on two
+    valid springs) equals central differences of the batch's total period. The forward
+    batch is the one test_invalid_point_in_a_batch_is_flagged_not_fatal compiles (k
+    batched), and the gradient the one of the next test: nothing is compiled for this."""
+    ks = jnp.array([134.7, 1077.0])
+    g = float(_grad_of_masked_total_period(146.99, ks))
+
+    def total_period(alpha):
+        return float(jnp.sum(jax.vmap(lambda k: _cycle_at(k, 113.33e-6, alpha).period)(ks)))
+
+    h = 1e-3
+    fd = (total_period(146.99 + h) - total_period(146.99 - h)) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-4)
 
 
 def test_reverse_mode_grad_through_a_batch_holding_an_invalid_point():
