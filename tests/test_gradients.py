@@ -53,8 +53,13 @@ def values():
 
 @pytest.fixture(scope="module")
 def finite_differences():
-    """Central differences of the exact solver at tight tolerance, step 1e-5 relative."""
-    f = jax.jit(lambda th: exact_observables(th, rtol=1e-12, atol=1e-14))
+    """Central differences of the exact solver at tight tolerance, step 1e-5 relative (the
+    solver's own compiled cycle: its tolerances are arguments, so it is the program the
+    fixture above compiled)."""
+
+    def f(th):
+        return exact_observables(th, rtol=1e-12, atol=1e-14)
+
     cols = []
     for i in range(len(THETA0)):
         h = 1e-5 * THETA0[i]
