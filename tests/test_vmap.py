@@ -59,8 +59,6 @@ def test_jit_of_a_user_function():
     assert np.isclose(float(f(113.33e-6)), float(_cycle_at(134.7, 113.33e-6, 146.99).period))
 
 
-
-
 def test_invalid_point_in_a_batch_is_flagged_not_fatal():
     ks = jnp.array([134.7, -5.0, 1077.0, jnp.nan])
     batch = jax.vmap(lambda k: gf.stick_slip_cycle(P, gf.Apparatus(k=k, M=0.0109, V=113.33e-6)))(ks)
@@ -83,14 +81,17 @@ def _grad_of_masked_total_period(alpha, ks):
 
 def test_grad_through_vmap():
     """Reverse mode through a vmapped batch of cycles (the compiled gradient below, on two
-    valid springs) equals central differences of the batch's total period. The forward
-    batch is the one test_invalid_point_in_a_batch_is_flagged_not_fatal compiles (k
-    batched), and the gradient the one of the next test: nothing is compiled for this."""
-    ks = jnp.array([134.7, 1077.0])
-    g = float(_grad_of_masked_total_period(146.99, ks))
+    valid springs) equals central differences of the batch's total period. The differences
+    take the valid points of the batch of test_invalid_point_in_a_batch_is_flagged_not_fatal
+    (same shape, so the same compiled batch), and the gradient is the next test's program:
+    nothing is compiled for this test alone."""
+    g = float(_grad_of_masked_total_period(146.99, jnp.array([134.7, 1077.0])))
+    ks = jnp.array([134.7, -5.0, 1077.0, jnp.nan])
 
     def total_period(alpha):
-        return float(jnp.sum(jax.vmap(lambda k: _cycle_at(k, 113.33e-6, alpha).period)(ks)))
+        c = jax.vmap(lambda k: _cycle_at(k, 113.33e-6, alpha))(ks)
+        assert list(np.asarray(c.status)) == [0, 1, 0, 1]
+        return float(jnp.sum(c.period[jnp.array([0, 2])]))
 
     h = 1e-3
     fd = (total_period(146.99 + h) - total_period(146.99 - h)) / (2 * h)
