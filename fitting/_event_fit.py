@@ -46,7 +46,6 @@ subtracted), each with its standard error.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import sys
 import time
@@ -58,6 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import granfric as gf
+from granfric import _compile as gf_compile
 from granfric._checks import status_reported_checks
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
@@ -384,7 +384,7 @@ class EventProblem:
         )
 
 
-@functools.partial(jax.jit, static_argnames=("free", "slide_on", "random_F0"))
+@gf_compile.jit(static_argnames=("free", "slide_on", "random_F0"))
 def _evaluate(
     theta,
     scale,

@@ -67,6 +67,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.stats import norm
 
+from granfric import _compile as gf_compile
 from granfric._checks import status_reported_checks
 from granfric._exact import SolverOptions
 
@@ -267,7 +268,8 @@ class _EventTarget:
         # continuation.
         r0, Jg0, Je0, ok0 = problem.blocks(theta_star)
         if not np.all(ok0):
-            r0, Jg0, Je0, _ = (np.asarray(t) for t in jax.jit(blocks)(jnp.asarray(theta_star)))
+            out = gf_compile.jit(blocks)(jnp.asarray(theta_star))
+            r0, Jg0, Je0, _ = (np.asarray(t) for t in out)
             r0, Jg0, Je0 = r0[:, :-1], Jg0[:, :-1], Je0[:, :-1]  # the data's rows
         rr = r0[problem.mask]
         if loss == "l2":

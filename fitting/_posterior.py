@@ -46,6 +46,8 @@ import jax.extend.core
 import jax.numpy as jnp
 import numpy as np
 
+from granfric import _compile as gf_compile
+
 from ._problem import PARAM_UNITS
 
 #: Medians of the default log-normal priors: the paper's values (Furukawa & Hayakawa).
@@ -733,7 +735,7 @@ def _run_chains(
     if states is None:
         # One compiled program (an eager vmap would run the log density op by op, compiling
         # each operation and the model once more on its own).
-        states = jax.jit(jax.vmap(lambda x: blackjax.nuts.init(x, logdensity)))(z0)
+        states = gf_compile.jit(jax.vmap(lambda x: blackjax.nuts.init(x, logdensity)))(z0)
     da0 = jax.vmap(da_init)(jnp.ones(chains))
     mm0 = jax.vmap(lambda _: mm_init(D))(jnp.arange(chains))
     carry0 = (states, da0, mm0, jnp.ones(chains), jnp.ones((chains, D)))
@@ -775,7 +777,7 @@ def _run_chains(
     closed, out_shape = jax.make_jaxpr(chunk_local, return_shape=True)(
         carries[0], *args_for(0, 0, min(CHUNK, n_total))
     )
-    flat_chunk = jax.jit(jax.extend.core.jaxpr_as_fun(closed))
+    flat_chunk = gf_compile.jit(jax.extend.core.jaxpr_as_fun(closed))
     out_tree = jax.tree.structure(out_shape)
 
     def placed_args(g, lo, hi):

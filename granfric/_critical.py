@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._checks import status_reported_checks
+from ._compile import filter_jit
 from ._diffeqsolve import diffeqsolve
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
 from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, _acceleration, _slip_field
@@ -65,7 +66,7 @@ def _with_drive(d: Dimensionless, a) -> Dimensionless:
     return eqx.tree_at(lambda x: x.a, d, a)
 
 
-@eqx.filter_jit
+@filter_jit
 def _critical(params, k, M, g, rtol, atol, iterations):
     apparatus = Apparatus(k=k, M=M, V=1.0, g=g)  # V is a placeholder for the scalings
     valid = in_graph_valid(params, apparatus)

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from ._checks import status_reported_checks
+from ._compile import filter_jit
 from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
@@ -527,7 +528,7 @@ def stick_slip_cycle(
         return _cycle_si(params, apparatus, opts)
 
 
-@eqx.filter_jit
+@filter_jit
 def _cycle_si(params, apparatus, opts):
     valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)
@@ -555,7 +556,7 @@ def _cycle_si(params, apparatus, opts):
     )
 
 
-@eqx.filter_jit
+@filter_jit
 def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     valid, d, apparatus = _sanitise(params, apparatus)
     c = _dimensionless_cycle(d, opts)

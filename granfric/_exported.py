@@ -26,6 +26,7 @@ import jax
 import numpy as np
 
 from . import _cache
+from ._compile import compiler_options
 
 _FORMAT = "granfric-export-1"
 _PACKAGES = ("granfric", "fitting")
@@ -93,7 +94,7 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
     """
     directory = _cache.active_cache_dir()
     if directory is None:
-        return jax.jit(fn)
+        return jax.jit(fn, compiler_options=compiler_options() or None)
     store = _cache._CheckedFileCache(directory / _cache.EXPORT_SUBDIR)
     entry = name + "-" + hashlib.sha256(f"{_environment_digest()}\0{key}".encode()).hexdigest()
     blob = store.get(entry)
@@ -101,7 +102,7 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         try:
             exported = jax.export.deserialize(bytearray(blob))
             if _matches(exported, args):
-                return jax.jit(exported.call)
+                return jax.jit(exported.call, compiler_options=compiler_options() or None)
         except Exception:  # noqa: BLE001 - any unreadable entry is traced again
             pass
         store._file(entry).unlink(missing_ok=True)
@@ -124,14 +125,14 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         try:
             exported = export()
         except NotImplementedError:
-            return jax.jit(fn)
+            return jax.jit(fn, compiler_options=compiler_options() or None)
     try:
         blob = bytes(exported.serialize())  # needs the flatbuffers package
         store.path.mkdir(parents=True, exist_ok=True)
         store.put(entry, blob)
     except (ImportError, OSError):
         pass  # an unwritable cache costs a trace next time, nothing else
-    return jax.jit(exported.call)
+    return jax.jit(exported.call, compiler_options=compiler_options() or None)
 
 
 def export_entries(directory: str | os.PathLike) -> list[Path]:

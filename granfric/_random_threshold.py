@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._checks import status_reported_checks
+from ._compile import filter_jit
 from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
@@ -138,7 +139,7 @@ def _event_dimensionless(d: Dimensionless, F1_i) -> Dimensionless:
     return Dimensionless(a=d.a, b=d.b, alpha=d.alpha, F0=d.F0, F1=F1_i, n=d.n)
 
 
-@eqx.filter_jit
+@filter_jit
 def _events(params, apparatus, F1_i, opts):
     valid_model, d, apparatus = _sanitise(params, apparatus)
     F1_i = jnp.asarray(F1_i, d.a.dtype)
@@ -392,7 +393,7 @@ def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False)
     return jnp.where(good, s, jnp.nan), tau_end * t_unit, status
 
 
-@eqx.filter_jit
+@filter_jit
 def _threshold_slip_force_jit(params, apparatus, F_onset, tau, opts):
     return _threshold_slip_force(params, apparatus, F_onset, tau, opts)
 
@@ -525,7 +526,7 @@ def _solver_defaults(kwargs):
     return out
 
 
-@eqx.filter_jit
+@filter_jit
 def _sample_slips(params, apparatus, F_onset, tau, opts):
     return jax.vmap(lambda f, ts: _threshold_slip_force(params, apparatus, f, ts, opts))(
         F_onset, tau

@@ -49,6 +49,7 @@ import jax
 import jax.numpy as jnp
 
 from ._checks import status_reported_checks
+from ._compile import filter_jit
 from ._diffeqsolve import diffeqsolve
 from ._dimensionless import (
     Dimensionless,
@@ -162,7 +163,7 @@ def _solve(d, sc, t_end, opts: SmoothOptions, saveat):
     )
 
 
-@eqx.filter_jit
+@filter_jit
 def _simulate(params, apparatus, ts, opts):
     valid, d, apparatus = _sanitise(params, apparatus)
     sc = _scales(d, opts.smoothing, opts.relaxation)
@@ -269,7 +270,7 @@ def _first_index(mask, after):
     return jnp.where(found == big, -1, found)
 
 
-@eqx.filter_jit
+@filter_jit
 def _smooth_cycle(params, apparatus, t_end, n_cycles, opts):
     valid, d, apparatus = _sanitise(params, apparatus)
     sc = _scales(d, opts.smoothing, opts.relaxation)

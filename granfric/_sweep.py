@@ -12,6 +12,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _cache, _exported
+from ._compile import jit
 from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, stick_slip_cycle
 from ._params import Apparatus, FrictionParams
 from ._progress import progress_bar
@@ -45,6 +46,8 @@ def _mesh():
 def _compiled_cycle(rtol, atol, n_devices):
     """The batched cycle solver at fixed tolerances, jitted: one chunk of points in, a Cycle
     out; over several devices, a ``shard_map`` in which each device loops over its own shard.
+    (``granfric._compile.jit``: compiled with granfric's options where it is called on its
+    own, as part of the program where it is traced into one, as in :func:`_stored_cycle`.)
 
     With a plain sharded jit, every step of the batched solver loops ends in a
     cross-device reduction ("is any lane still running?"), so the devices step in
@@ -52,9 +55,9 @@ def _compiled_cycle(rtol, atol, n_devices):
     """
     batched = jax.vmap(lambda p, a: stick_slip_cycle(p, a, rtol=rtol, atol=atol))
     if n_devices == 1:
-        return jax.jit(batched)
+        return jit(batched)
     spec = PartitionSpec("batch")
-    return jax.jit(
+    return jit(
         jax.shard_map(batched, mesh=_mesh(), in_specs=(spec, spec), out_specs=spec, check_vma=False)
     )
 

@@ -1,0 +1,95 @@
+"""XLA compile options of granfric's own programs.
+
+On CPU, granfric compiles its programs with XLA's classic fusion emitters (LLVM IR) instead
+of its MLIR fusion emitters, XLA:CPU's default: for these programs (ODE solves inside while
+loops, on arrays of a few elements) they compile 13–20 % faster, run as fast, and give the
+same results bit for bit (measured by ``benchmarks/bench_compile.py --emitters``; docs/
+architecture.md, "Compile options"). ``GRANFRIC_XLA_DEFAULTS=1`` compiles with XLA's defaults.
+
+The options go to each program through ``jax.jit``'s ``compiler_options``, not through
+``XLA_FLAGS``: importing granfric changes no global setting, the user's own programs are
+compiled as the user asks (a granfric function inside a user's ``jax.jit`` is compiled with
+it, with the user's options), and a jaxlib that lacks the option is detected by compiling a
+one-line probe (an unknown option is a ``JaxRuntimeError``, where an unknown ``XLA_FLAGS``
+entry aborts the process), so it gets no options instead of failing. The probe runs at the
+first call of a granfric program, not at import: it needs JAX's backend, which must not be
+initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import equinox as eqx
+import jax
+
+#: The XLA:CPU options granfric's programs are compiled with (module docstring).
+CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def compiler_options() -> dict:
+    """The options for granfric's programs here: ``CPU_OPTIONS`` on a CPU backend whose
+    jaxlib knows them, else none (other backends, ``GRANFRIC_XLA_DEFAULTS=1``)."""
+    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1" or jax.default_backend() != "cpu":
+        return {}
+    try:
+        jax.jit(lambda x: x + 1, compiler_options=CPU_OPTIONS).lower(1.0).compile()
+    except Exception:  # noqa: BLE001 - an option this jaxlib lacks: compile with none
+        return {}
+    return dict(CPU_OPTIONS)
+
+
+class _LazyJit:
+    """A jitted function compiled with :func:`compiler_options` where it is a program of its
+    own, and as part of the caller's program where it is called inside a transformation.
+
+    JAX refuses compiler options on a jit staged into another program (inside ``jax.jit``,
+    ``make_jaxpr``, the linearization of an eager ``jax.grad``): a call whose arguments hold
+    a tracer therefore goes to the plain jit. One with concrete arguments that JAX still
+    refuses (a granfric function of constants inside a user's ``jax.jit``) raises a
+    ``ValueError`` when staged, and goes to the plain jit too; an error of the function
+    itself recurs there. (Trying the options first under every transformation would trace
+    an ``eqx.filter_jit`` function twice where it is refused: its two jits share no trace
+    cache.) The options are resolved at the first call (module docstring: not at import).
+    """
+
+    def __init__(self, fun, make):
+        functools.update_wrapper(self, fun)
+        self._make = make
+        self._plain = make(None)
+        self._with_options = None
+
+    def _top_level(self):
+        if self._with_options is None:
+            options = compiler_options()
+            self._with_options = self._make(options) if options else self._plain
+        return self._with_options
+
+    def __call__(self, *args, **kwargs):
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((args, kwargs))):
+            return self._plain(*args, **kwargs)
+        try:
+            return self._top_level()(*args, **kwargs)
+        except ValueError:  # options refused in a staged call; any other error recurs below
+            return self._plain(*args, **kwargs)
+
+    def __getattr__(self, name):  # .lower, .trace, ... of the top-level program
+        return getattr(self._top_level(), name)
+
+
+def jit(fun=None, **kwargs):
+    """``jax.jit(fun, **kwargs)`` compiled with granfric's options at top level (see
+    ``_LazyJit``); a decorator without ``fun``."""
+    if fun is None:
+        return functools.partial(jit, **kwargs)
+    return _LazyJit(fun, lambda options: jax.jit(fun, compiler_options=options, **kwargs))
+
+
+def filter_jit(fun=None, **kwargs):
+    """``eqx.filter_jit(fun, **kwargs)`` compiled with granfric's options at top level
+    (see ``_LazyJit``); a decorator without ``fun``."""
+    if fun is None:
+        return functools.partial(filter_jit, **kwargs)
+    return _LazyJit(fun, lambda options: eqx.filter_jit(fun, compiler_options=options, **kwargs))
