@@ -1,5 +1,5 @@
 """Start-up cost of granfric's largest programs, with granfric's diffrax loop and with
-diffrax's own (run: python benchmarks/bench_compile.py [--repeats N]).
+diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--emitters]).
 
 granfric traces its solves with diffrax's integration loop whose t1 − 100 ULP floor is
 computed in closed form instead of 100 chained ``nextafter``s (granfric/_diffeqsolve.py;
@@ -18,6 +18,11 @@ Programs:
 - ``event model``: residuals and Jacobian blocks of an event fit on 4 slips of the
   recording k168_V1100 of data/colas2019 (``fitting.EventProblem``, a level per slip).
 
+``--emitters`` compares instead granfric's XLA:CPU compile options (``granfric/_compile.py``:
+XLA's classic fusion emitters) with XLA's defaults (``GRANFRIC_XLA_DEFAULTS=1``), on the
+same programs in the same way. Both modes print the largest difference between the
+later-call results of all the runs, over the largest value (0: bit for bit).
+
 ``--gradient-cache`` measures instead what the persistent cache gives an eager
 ``jax.grad`` of the period (as a notebook calls it): the first call in a process with an
 empty cache, then in a second process with the cache the first one filled, ``--repeats``
@@ -28,9 +33,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +53,7 @@ problem = fitting.FitProblem(ds)
 problem.value_and_jacobian(problem.theta0)
 first = time.perf_counter() - t
 def again(i):
-    problem.value_and_jacobian(problem.theta0 + 1e-3 * (i + 1))
+    return problem.value_and_jacobian(problem.theta0 + 1e-3 * (i + 1))
 """,
     "critical velocity": """
 import granfric as gf
@@ -56,7 +63,7 @@ jax.block_until_ready(gf.critical_velocity(p, 134.7, 0.0109))
 first = time.perf_counter() - t
 def again(i):
     q = gf.FrictionParams(alpha=p.alpha * (1 + 1e-3 * (i + 1)), b=p.b, F0=p.F0, F1=p.F1, n=p.n)
-    jax.block_until_ready(gf.critical_velocity(q, 134.7, 0.0109))
+    return jax.block_until_ready(gf.critical_velocity(q, 134.7, 0.0109))
 """,
     "cycle gradient": """
 import granfric as gf
@@ -70,7 +77,7 @@ t = time.perf_counter()
 jax.block_until_ready(grad(p.alpha))
 first = time.perf_counter() - t
 def again(i):
-    jax.block_until_ready(grad(p.alpha * (1 + 1e-3 * (i + 1))))
+    return jax.block_until_ready(grad(p.alpha * (1 + 1e-3 * (i + 1))))
 """,
     "event model": """
 import fitting
@@ -81,7 +88,7 @@ t = time.perf_counter()
 problem.blocks(problem.theta0)
 first = time.perf_counter() - t
 def again(i):
-    problem.blocks(problem.theta0 + 1e-4 * (i + 1))
+    return problem.blocks(problem.theta0 + 1e-4 * (i + 1))
 """,
 }
 
@@ -92,30 +99,53 @@ import jax
 jax.config.update("jax_enable_x64", True)
 ROOT = Path(sys.argv[1])
 {body}
-later = []
+later, outputs = [], []
 for i in range(5):
     t = time.perf_counter()
-    again(i)
+    outputs.append(again(i))
     later.append(time.perf_counter() - t)
+import numpy as np
+leaves = [np.asarray(leaf, float).ravel() for leaf in jax.tree.leaves(outputs)]
+np.save(sys.argv[2], np.concatenate(leaves))
 print(json.dumps({{"first": first, "later": sorted(later)[2]}}))
 """
 
 
-def run(program: str, own_loop: bool) -> dict:
+def run(program: str, other: bool, emitters: bool = False) -> dict:
+    """One fresh process: ``other`` selects diffrax's own loop, or with ``emitters`` XLA's
+    default compile options."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
     env["GRANFRIC_NO_CACHE"] = "1"
-    if own_loop:
-        env["GRANFRIC_DIFFRAX_OWN_LOOP"] = "1"
+    if other:
+        env["GRANFRIC_XLA_DEFAULTS" if emitters else "GRANFRIC_DIFFRAX_OWN_LOOP"] = "1"
     code = _RUNNER.format(body=_PROGRAMS[program])
-    proc = subprocess.run(
-        [sys.executable, "-c", code, str(ROOT)],
-        capture_output=True,
-        text=True,
-        env=env,
-        check=True,
-        cwd=ROOT,
-    )
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    with tempfile.TemporaryDirectory() as tmp:
+        values = Path(tmp) / "values.npy"
+        proc = subprocess.run(
+            [sys.executable, "-c", code, str(ROOT), str(values)],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+            cwd=ROOT,
+        )
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        out["values"] = np.load(values)
+    return out
+
+
+def _largest_difference(runs) -> float:
+    """Largest |difference| between any run's later-call results and the first run's, over
+    the largest |value| (0: the same bit for bit)."""
+    ref = runs[0]["values"]
+    scale = np.nanmax(np.abs(ref))
+    worst = 0.0
+    for r in runs[1:]:
+        same_nan = np.isnan(ref) == np.isnan(r["values"])
+        if not same_nan.all():
+            return math.inf
+        worst = max(worst, float(np.nanmax(np.abs(r["values"] - ref))) / scale)
+    return worst
 
 
 _EAGER_GRAD = """
@@ -136,8 +166,6 @@ print(time.perf_counter() - t)
 
 
 def gradient_cache(repeats: int) -> None:
-    import tempfile
-
     cold, warm = [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as cache:
@@ -165,6 +193,11 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3, help="processes per configuration")
     parser.add_argument("--only", choices=sorted(_PROGRAMS), help="one program")
     parser.add_argument(
+        "--emitters",
+        action="store_true",
+        help="compare granfric's XLA:CPU compile options with XLA's defaults instead",
+    )
+    parser.add_argument(
         "--gradient-cache",
         action="store_true",
         help="time an eager jax.grad with an empty and with a filled cache instead",
@@ -174,34 +207,38 @@ def main(argv=None):
     if args.gradient_cache:
         gradient_cache(args.repeats)
         return
+    other_name = "XLA's defaults" if args.emitters else "diffrax's loop"
     rows = []
     for program in [args.only] if args.only else list(_PROGRAMS):
         runs = {False: [], True: []}
         for _ in range(args.repeats):
-            for own in (False, True):
-                runs[own].append(run(program, own))
+            for other in (False, True):
+                runs[other].append(run(program, other, args.emitters))
+        diff = _largest_difference(runs[False] + runs[True])
         ours = np.median([r["first"] for r in runs[False]])
         theirs = np.median([r["first"] for r in runs[True]])
         later_ours = np.median([r["later"] for r in runs[False]])
         later_theirs = np.median([r["later"] for r in runs[True]])
-        rows.append((program, ours, theirs, later_ours, later_theirs))
+        rows.append((program, ours, theirs, later_ours, later_theirs, diff))
         print(
-            f"{program:18s} first call {ours:6.2f} s vs diffrax's loop {theirs:6.2f} s "
+            f"{program:18s} first call {ours:6.2f} s vs {other_name} {theirs:6.2f} s "
             f"({ours / theirs:.2f}x); later calls {1e3 * later_ours:7.2f} ms vs "
-            f"{1e3 * later_theirs:7.2f} ms",
+            f"{1e3 * later_theirs:7.2f} ms; largest difference of the later results "
+            f"{diff:.1e} of the largest value",
             flush=True,
         )
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     print()
+    other_col = "with XLA's defaults" if args.emitters else "with diffrax's own loop"
     print(
-        "| program | first call (trace + compile + run) | with diffrax's own loop | ratio "
-        "| later call | with diffrax's own loop |"
+        f"| program | first call (trace + compile + run) | {other_col} | ratio "
+        f"| later call | {other_col} | largest difference |"
     )
-    print("| --- | --- | --- | --- | --- | --- |")
-    for program, ours, theirs, lo, lt in rows:
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for program, ours, theirs, lo, lt, diff in rows:
         print(
             f"| {program} | {ours:.2f} s | {theirs:.2f} s | {ours / theirs:.2f} "
-            f"| {1e3 * lo:.2f} ms | {1e3 * lt:.2f} ms |"
+            f"| {1e3 * lo:.2f} ms | {1e3 * lt:.2f} ms | {diff:.1e} |"
         )
 
 

@@ -2,9 +2,11 @@
 
 On CPU, granfric compiles its programs with XLA's classic fusion emitters (LLVM IR) instead
 of its MLIR fusion emitters, XLA:CPU's default: for these programs (ODE solves inside while
-loops, on arrays of a few elements) they compile 13–20 % faster, run as fast, and give the
-same results bit for bit (measured by ``benchmarks/bench_compile.py --emitters``; docs/
-architecture.md, "Compile options"). ``GRANFRIC_XLA_DEFAULTS=1`` compiles with XLA's defaults.
+loops, on arrays of a few elements) they compile faster (a fit's model reaches its first
+result in 0.82 of the time), run as fast, and give the same results to rounding (bit for
+bit for the cycle, within 1.3e-13 of the largest value for the event fit's model):
+``benchmarks/bench_compile.py --emitters`` and docs/architecture.md. ``GRANFRIC_XLA_DEFAULTS=1``
+compiles with XLA's defaults.
 
 The options go to each program through ``jax.jit``'s ``compiler_options``, not through
 ``XLA_FLAGS``: importing granfric changes no global setting, the user's own programs are
