@@ -26,7 +26,7 @@ import jax
 import numpy as np
 
 from . import _cache
-from ._compile import compiler_options
+from ._compile import jit
 
 _FORMAT = "granfric-export-1"
 _PACKAGES = ("granfric", "fitting")
@@ -90,11 +90,13 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
     Returns:
         A jitted callable with ``fn``'s signature for ``args``' shapes: the deserialized
         export when the cache (:func:`granfric.enable_compilation_cache`) is on, else
-        ``jax.jit(fn)`` (the cache off: nothing is written).
+        ``jax.jit(fn)`` (the cache off: nothing is written); either through
+        ``granfric._compile.jit``, compiled with granfric's options where it is called on
+        its own.
     """
     directory = _cache.active_cache_dir()
     if directory is None:
-        return jax.jit(fn, compiler_options=compiler_options() or None)
+        return jit(fn)
     store = _cache._CheckedFileCache(directory / _cache.EXPORT_SUBDIR)
     entry = name + "-" + hashlib.sha256(f"{_environment_digest()}\0{key}".encode()).hexdigest()
     blob = store.get(entry)
@@ -102,7 +104,7 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         try:
             exported = jax.export.deserialize(bytearray(blob))
             if _matches(exported, args):
-                return jax.jit(exported.call, compiler_options=compiler_options() or None)
+                return jit(exported.call)
         except Exception:  # noqa: BLE001 - any unreadable entry is traced again
             pass
         store._file(entry).unlink(missing_ok=True)
@@ -125,14 +127,14 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         try:
             exported = export()
         except NotImplementedError:
-            return jax.jit(fn, compiler_options=compiler_options() or None)
+            return jit(fn)
     try:
         blob = bytes(exported.serialize())  # needs the flatbuffers package
         store.path.mkdir(parents=True, exist_ok=True)
         store.put(entry, blob)
     except (ImportError, OSError):
         pass  # an unwritable cache costs a trace next time, nothing else
-    return jax.jit(exported.call, compiler_options=compiler_options() or None)
+    return jit(exported.call)
 
 
 def export_entries(directory: str | os.PathLike) -> list[Path]:
