@@ -16,6 +16,14 @@
    printed: it runs the fit's one program, which computes the Jacobian too.
 
 ``--quick`` skips the run without cache and item 2 (a smoke test of the script).
+
+``--optimistix`` measures instead ``fitting.fit(..., optimizer="optimistix-lm")`` on the
+dataset (all four parameters free, whole call: trace, compile, solve), in fresh processes
+without the compilation cache, alternating ``--repeats`` times: as the package runs it
+(optimistix linearizes the residuals through the model's own forward Jacobian,
+``FitProblem.residual_function_with_jacobian``) and with JAX's linearization of the plain
+residual function (``FitProblem.residual_function``), printing the median times, the
+iterations and the largest parameter difference between the two, in standard errors.
 """
 
 from __future__ import annotations
@@ -110,12 +118,72 @@ def bench_gradient(dataset, repeats=20):
     return timed(loss), timed(loss_and_grad), problem.theta0.size, t_fit_program
 
 
+_OPTIMISTIX_RUN = """
+import json, sys, time
+import jax
+jax.config.update("jax_enable_x64", True)
+import fitting
+from fitting import FitProblem
+if sys.argv[2] == "plain":
+    FitProblem.residual_function_with_jacobian = FitProblem.residual_function
+ds = fitting.load_dataset(sys.argv[1])
+t = time.perf_counter()
+res = fitting.fit(ds, optimizer="optimistix-lm")
+elapsed = time.perf_counter() - t
+print(json.dumps(dict(elapsed=elapsed, iterations=res.iterations, converged=res.converged,
+                      params=res.params, stderr=res.stderr, loss=res.loss)))
+"""
+
+
+def bench_optimistix(dataset, repeats):
+    """Fresh-process ``fitting.fit(optimizer="optimistix-lm")``, both linearizations."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+    env["GRANFRIC_NO_CACHE"] = "1"
+    runs = {"model's Jacobian": [], "JAX's linearization": []}
+    for _ in range(repeats):
+        for name, mode in (("model's Jacobian", "jacobian"), ("JAX's linearization", "plain")):
+            out = subprocess.run(
+                [sys.executable, "-c", _OPTIMISTIX_RUN, str(dataset), mode],
+                capture_output=True,
+                text=True,
+                check=True,
+                env=env,
+            )
+            runs[name].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"fitting.fit({dataset}, optimizer='optimistix-lm'), fresh processes, no cache:")
+    for name, results in runs.items():
+        times = [r["elapsed"] for r in results]
+        its = sorted({r["iterations"] for r in results})
+        conv = all(r["converged"] for r in results)
+        print(
+            f"  {name:<20} {np.median(times):6.1f} s "
+            f"(runs {', '.join(f'{t:.1f}' for t in times)}); "
+            f"iterations {its}; converged {conv}; loss {results[0]['loss']:.10g}"
+        )
+    a, b = runs["model's Jacobian"][0], runs["JAX's linearization"][0]
+    diff = max(
+        abs(a["params"][n] - b["params"][n]) / a["stderr"][n] for n in a["stderr"] if a["stderr"][n]
+    )
+    ratio = np.median([r["elapsed"] for r in runs["model's Jacobian"]]) / np.median(
+        [r["elapsed"] for r in runs["JAX's linearization"]]
+    )
+    print(f"  ratio {ratio:.2f}; largest parameter difference {diff:.2g} standard errors")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dataset", default=str(ROOT / "data/synthetic"))
     parser.add_argument("--quick", action="store_true", help="cold and warm runs only")
+    parser.add_argument(
+        "--optimistix", action="store_true", help="optimistix-lm's two linearizations instead"
+    )
+    parser.add_argument("--repeats", type=int, default=2, help="with --optimistix")
     args = parser.parse_args()
     print(f"start: {load()}")
+    if args.optimistix:
+        bench_optimistix(args.dataset, args.repeats)
+        print(f"end: {load()}")
+        return
     runs = {}
     if not args.quick:
         runs["no cache"] = bench_process(args.dataset)

@@ -133,10 +133,11 @@ class _Progress:
 # Both optimisers run on the host, calling the problem's one compiled model (the value, or
 # the value and its forward-mode Jacobian, chosen at run time). Handing the model to
 # optimistix or to optax's line search instead would trace it into their own compiled loops
-# (or, behind a jax.pure_callback, recompile it inside the callback): a second model
-# compilation, about 10–20 s on 2 cores, a third of a whole fit's time budget
+# (or, behind a jax.pure_callback, call JAX from inside a callback, which can deadlock): a
+# second model compilation, about 10–20 s on 2 cores, a third of a whole fit's time budget
 # (docs/fitting.md). The iterations themselves are a 12-column least-squares problem, cheap
-# in numpy.
+# in numpy. "optimistix-lm" pays that compilation once, of the model with its Jacobian
+# (FitProblem.residual_function_with_jacobian), not of JAX's linearization of the solvers.
 
 
 def _run_lm(problem, theta, scale, max_steps, progress, label):
@@ -255,12 +256,15 @@ def _run_optimistix_lm(problem, theta, scale, max_steps, progress, label):
 
     The whole solve is one compiled optimistix loop, so it shows no per-iteration progress
     and pays a second compilation of the model (10–20 s on 2 cores); the result is the same
-    minimum as ``"lm"``. Converged when optimistix's Cauchy criterion holds with
-    rtol = LM_RTOL, atol = LM_ATOL.
+    minimum as ``"lm"``. optimistix linearizes the residuals at each step; it gets them as
+    ``FitProblem.residual_function_with_jacobian``, whose derivative is the model's forward
+    Jacobian, so its loop carries the model once and its steps use the Jacobian ``"lm"``
+    uses (``python benchmarks/bench_fit.py --optimistix``). Converged when optimistix's
+    Cauchy criterion holds with rtol = LM_RTOL, atol = LM_ATOL.
     """
     if progress is not None:
         progress.update(f"{label} optimistix LM (compiling, then solving)", force=True)
-    residual = problem.residual_function(None if not math.isfinite(scale) else scale)
+    residual = problem.residual_function_with_jacobian(None if not math.isfinite(scale) else scale)
     solver = optx.LevenbergMarquardt(rtol=LM_RTOL, atol=LM_ATOL)
     sol = optx.least_squares(
         lambda th, _: residual(th),

@@ -332,6 +332,7 @@ class FitProblem:
         )
         self._model = gf_exported.exported_jit(model, args, self._program_key(), "fit-model")
         self._residuals_traceable = residuals
+        self._model_traceable = model
         self._xs = xs
 
     def _program_key(self) -> str:
@@ -408,6 +409,30 @@ class FitProblem:
         nuis_start, nuis_unit = self._nuis_start, self._nuis_unit
         fn = self._residuals_traceable
         return lambda theta: fn(theta, scale, nuis_start, nuis_unit)
+
+    def residual_function_with_jacobian(self, huber_scale=None):
+        """:meth:`residual_function` whose derivative is the model's forward Jacobian:
+        a ``jax.custom_jvp`` whose rule computes r and J = ∂r/∂θ in one forward-mode pass
+        (the fit model's own program) and gives J t. For optimisers that linearize the
+        residuals inside their own compiled loop (optimistix): JAX's linearization of the
+        plain function partially evaluates the solvers' while loops, which moves the whole
+        loop, primal and tangent, into the linear part, so the program carries the model
+        twice and materialises the linear map with one more vmapped copy; with this rule it
+        carries the model once, and the linear part is a matrix product."""
+        scale = jnp.asarray(math.inf if huber_scale is None else float(huber_scale))
+        nuis_start, nuis_unit = self._nuis_start, self._nuis_unit
+        residuals, model, xs = self._residuals_traceable, self._model_traceable, self._xs
+
+        @jax.custom_jvp
+        def residual(theta):
+            return residuals(theta, scale, nuis_start, nuis_unit)
+
+        @residual.defjvp
+        def residual_jvp(primals, tangents):
+            r, J, _ = model(primals[0], xs, nuis_start, nuis_unit, scale)
+            return r, J @ tangents[0]
+
+        return residual
 
     def value_and_jacobian(self, theta, huber_scale=None):
         """(r, J): weighted residuals and their Jacobian ∂r/∂θ (forward mode), numpy."""

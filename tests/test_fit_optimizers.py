@@ -27,16 +27,28 @@ def setup():
     return ds, free, problem, reference
 
 
+# How close each optimiser's minimum comes to Levenberg-Marquardt's, in its standard errors:
+# at most 5.6e-6 (optimistix-lm) and 1.1e-5 (adam-lbfgs, whose gradient criterion stops
+# earlier) measured here, 100x less without the compilation cache (LM's own last steps move
+# with the rounding); the loss within 2e-13 relative of LM's for both.
+AGREEMENT = {"optimistix-lm": 5e-5, "adam-lbfgs": 1e-4}
+
+
 @pytest.mark.parametrize("optimizer", ["optimistix-lm", "adam-lbfgs"])
 def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
     ds, free, problem, reference = setup
     result = fitting.fit(ds, free, optimizer=optimizer, problem=problem, max_steps=300)
     assert result.settings["optimizer"] == optimizer
+    assert result.converged
     for name in free:
-        # Well inside one standard error of the Levenberg-Marquardt result.
         diff = abs(result.params[name] - reference.params[name])
-        assert diff < 0.2 * reference.stderr[name], name
-    assert result.loss <= reference.loss * (1 + 1e-3)
+        assert diff < AGREEMENT[optimizer] * reference.stderr[name], (name, diff)
+    assert result.loss <= reference.loss * (1 + 1e-12)
+    if optimizer == "optimistix-lm":
+        # optimistix linearizes the residuals through the model's own forward Jacobian
+        # (FitProblem.residual_function_with_jacobian): 8 steps measured, 22 with JAX's
+        # linearization of the plain residual function
+        assert result.iterations <= 12, result.iterations
 
 
 def test_multistart_keeps_the_best_start(setup):
