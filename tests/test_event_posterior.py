@@ -11,6 +11,7 @@ import json
 import math
 import warnings
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -60,12 +61,18 @@ def _slide(F1_i, tau):
     return sol.y[0], sol.y[1] / V
 
 
+# Compiled once per length of tau: called eagerly, the slip's scan over its segments is a
+# new program at every call (about 2 s of compilation each), and the bisection below calls
+# it some fifty times.
+@eqx.filter_jit
+def _slide_jit(p, a, F_onset, tau):
+    return _threshold_slip_force(p, a, F_onset, tau, SolverOptions(), slide_on=True)
+
+
 def _granfric_slide(F1_i, tau):
     p = gf.FrictionParams(alpha=LAW["alpha"], b=LAW["b"], F0=LAW["F0"], F1=1.0)
     a = gf.Apparatus(k=RIG["k"], M=RIG["M"], V=RIG["V"], g=G)
-    F, T, status, v_min = _threshold_slip_force(
-        p, a, LAW["F0"] + F1_i, jnp.asarray(tau), SolverOptions(), slide_on=True
-    )
+    F, T, status, v_min = _slide_jit(p, a, jnp.asarray(LAW["F0"] + F1_i), jnp.asarray(tau))
     return np.asarray(F), float(T), int(status), float(v_min)
 
 
