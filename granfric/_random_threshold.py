@@ -434,9 +434,7 @@ def threshold_slip_force(
     opts = _options(solver, rtol, atol, max_steps, max_segments, adjoint)
     tau = jnp.atleast_1d(jnp.asarray(tau, dtype=float))
     with status_reported_checks():  # a failed solve is reported as NaN
-        return _threshold_slip_force_jit(
-            params, apparatus, jnp.asarray(F_onset, float), tau, opts
-        )
+        return _threshold_slip_force_jit(params, apparatus, jnp.asarray(F_onset, float), tau, opts)
 
 
 def sample_recording(

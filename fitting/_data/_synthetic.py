@@ -151,8 +151,7 @@ def make_synthetic(directory: str | Path, *, seed: int = SEED, force: bool = Fal
         "# Synthetic stand-in data: made by granfric at the paper's parameters (see README.md).",
         "# Regenerate: granfric data make-synthetic data/synthetic --force",
         'title = "Synthetic stick-slip curves of every kind (granfric, paper parameters)"',
-        f'reference = "synthetic: fitting.make_synthetic (granfric {gf.__version__}), '
-        f'seed {seed}"',
+        f'reference = "synthetic: fitting.make_synthetic (granfric {gf.__version__}), seed {seed}"',
         "",
         "[provenance]",
         'generator = "fitting.make_synthetic"',
@@ -171,4 +170,3 @@ def make_synthetic(directory: str | Path, *, seed: int = SEED, force: bool = Fal
                 lines.append(f"{key} = {_toml_value(entry[key])}")
     atomic_write_text(directory / "dataset.toml", "\n".join(lines) + "\n", force=force)
     return directory
-

@@ -76,6 +76,7 @@ def use_all_cpu_cores() -> None:
                 f"{flags} --xla_force_host_platform_device_count={cores}".strip()
             )
 
+
 #: Commands that compile nothing, so they need neither JAX nor the compilation cache.
 _NO_COMPILATION = frozenset({"events"})
 
