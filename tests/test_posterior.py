@@ -248,8 +248,10 @@ def test_log_likelihood_is_the_stated_density(loss):
 
 
 def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsys):
-    """End to end: `granfric fit --posterior --loss student-t --json --out` on one curve;
-    a run this short must warn (too few effective draws) on stderr, not hide it. Trees of
+    """End to end: `granfric fit --posterior --loss student-t --json --out` on the
+    fixture's two curves (so the fit's model is the program the fixture compiled, loaded
+    from the session's compilation cache); a run this short must warn (too few effective
+    draws) on stderr, not hide it. Trees of
     depth 4 at most: in a warmup this short, most of the time would go to trees of depth 8
     (docs/fitting.md, "Tree depth")."""
     import json
@@ -258,7 +260,7 @@ def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsy
 
     from fitting.cli import main
 
-    _write(tmp_path / "d", _slip_curves()[1:])
+    _write(tmp_path / "d", _slip_curves())
     out = tmp_path / "out"
     argv = ["fit", str(tmp_path / "d"), "--posterior", "--loss", "student-t", "--json"]
     argv += ["--quiet", "--chains", "2", "--samples", "20", "--warmup", "20", "--out", str(out)]
