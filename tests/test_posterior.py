@@ -251,9 +251,8 @@ def test_cli_posterior_student_t_writes_draws_plots_and_warnings(tmp_path, capsy
     """End to end: `granfric fit --posterior --loss student-t --json --out` on the
     fixture's two curves (so the fit's model is the program the fixture compiled, loaded
     from the session's compilation cache); a run this short must warn (too few effective
-    draws) on stderr, not hide it. Trees of
-    depth 4 at most: in a warmup this short, most of the time would go to trees of depth 8
-    (docs/fitting.md, "Tree depth")."""
+    draws) on stderr, not hide it. Trees of depth 4 at most: in a warmup this short, most
+    of the time would go to trees of depth 8 (docs/fitting.md, "Tree depth")."""
     import json
 
     import arviz
