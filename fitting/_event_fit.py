@@ -334,7 +334,7 @@ class EventProblem:
             out = self._call(a, theta, scale, tau)
         return tuple(np.asarray(x) for x in out)
 
-    def _call(self, a, theta, scale, tau):
+    def _call(self, a, theta, scale, tau, vmap_events=None):
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
@@ -347,6 +347,7 @@ class EventProblem:
             a["start"],
             free=self.free,
             random_F0=self.random_F0,
+            vmap_events=vmap_events,
         )
 
     def residuals(self, theta, scale=math.inf):
@@ -384,7 +385,7 @@ class EventProblem:
         )
 
 
-@gf_compile.jit(static_argnames=("free", "slide_on", "random_F0"))
+@gf_compile.jit(static_argnames=("free", "slide_on", "random_F0", "vmap_events"))
 def _evaluate(
     theta,
     scale,
@@ -401,9 +402,10 @@ def _evaluate(
     free,
     slide_on=False,
     random_F0=False,
+    vmap_events=None,
 ):
-    """Residuals, their Jacobian blocks, model force and slip durations, vmapped over the
-    events, in one compiled function (module level: problems of one shape share it). A
+    """Residuals, their Jacobian blocks, model force and slip durations of every event,
+    in one compiled function (module level: problems of one shape share it). A
     trial step pays for the Jacobian too, cheaper than a second compilation of the model
     (tens of seconds on 2 cores).
 
@@ -417,7 +419,18 @@ def _evaluate(
     ``random_F0`` each event's parameters end with log F0_i, its own dynamic level.
     ``rtol``, ``atol``: the slip solver's dimensionless tolerances, arguments of the
     compiled program (the least-squares fit keeps granfric's defaults; the posterior passes
-    ``fitting._event_posterior.SAMPLER_RTOL`` and ``SAMPLER_ATOL``)."""
+    ``fitting._event_posterior.SAMPLER_RTOL`` and ``SAMPLER_ATOL``).
+
+    ``vmap_events``: the events are vmapped (True) or solved one after another in a
+    ``lax.map`` (False); default: one after another on CPU, vmapped on other backends.
+    Vmapped, the events' adaptive solves run in lockstep (every while loop takes the steps
+    of its slowest event, and each step carries every event's state), which on XLA:CPU
+    costs the least-squares fit more than batching saves: on the 16 slips of
+    data/colas2019 (4 recordings, ``--max-events 4``) one evaluation took 3.4x as long
+    vmapped and the whole ``fit_events`` 2.7x (36.1 against 13.5 s); on one recording's
+    slips the fit took 1.3-1.4x as long (``benchmarks/bench_event_map.py``). The
+    posterior, whose chains are vmapped as well, passes True (see there). Both give the
+    same values up to rounding (tests/test_event_fit.py)."""
     nf = len(free)
     opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 
@@ -458,7 +471,12 @@ def _evaluate(
         J, (r, ok, F, T) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, e_i]))
         return r, J[:, :nf], J[:, nf:], ok, F, T
 
-    return jax.vmap(one)(e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight)
+    xs = (e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight)
+    if vmap_events is None:
+        vmap_events = jax.default_backend() != "cpu"
+    if vmap_events:
+        return jax.vmap(one)(*xs)
+    return jax.lax.map(lambda x: one(*x), xs)
 
 
 # ---------------------------------------------------------------------- optimiser

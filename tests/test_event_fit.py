@@ -18,6 +18,7 @@ from recordings import synthetic_recording
 
 import fitting
 from fitting._event_fit import _schur_solve
+from granfric._checks import status_reported_checks
 
 # Its module-scoped fixtures are costly: every test of the module runs on one xdist worker
 # (--dist loadgroup), so they are computed once, not once per worker.
@@ -99,6 +100,30 @@ def test_bad_recordings_raise_clear_errors(recording):
         fitting.fit_events([dict(t=t, F=recording["F"], **{**RIG, "V": -1})], [[]])
     with pytest.raises(ValueError, match="no usable slip event"):
         fitting.fit_events([dict(t=t, F=recording["F"], **RIG)], [[]])
+
+
+def test_events_one_after_another_equal_the_vmapped_events(recording, result):
+    """The event model solves the events one after another on CPU (``lax.map``), vmapped
+    on other backends: at the fitted θ the two give the same residuals, Jacobian blocks,
+    model force and slip durations up to rounding, and flag the same events (measured,
+    relative to each quantity's largest value: r 1.1e-13, J_shared 1.5e-13, J_event 2.0e-12,
+    F 5.5e-15, slip durations 6.5e-12; the adaptive solves' rounding differs)."""
+    tol = dict(r=1e-12, Jg=1e-12, Je=2e-11, F=5e-14, T=5e-11)
+    rec = dict(t=recording["t"], F=recording["F"], **RIG)
+    problem = fitting.EventProblem([rec], [recording["events"]])
+    with status_reported_checks():
+        outs = [
+            problem._call(problem._args, result.theta, math.inf, problem.tau, vmap_events=v)
+            for v in (False, True)
+        ]
+    one, vmapped = ([np.asarray(x) for x in out] for out in outs)
+    r, Jg, Je, ok, F, T = one
+    assert ok.all() and np.isfinite(T).all() and Je.shape == (problem.n_events, problem.K, 2)
+    for name, a, b in zip(("r", "Jg", "Je", "ok", "F", "T"), one, vmapped, strict=True):
+        if a.dtype == bool:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:
+            assert np.max(np.abs(a - b)) <= tol[name] * np.max(np.abs(a)), name
 
 
 def test_schur_step_equals_the_dense_solve():

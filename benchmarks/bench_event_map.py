@@ -1,0 +1,154 @@
+"""Events one after another against vmapped events in the event model (run: python
+benchmarks/bench_event_map.py [--quick]).
+
+The event model (``fitting._event_fit._evaluate``: residuals and Jacobian blocks of every
+catalogued slip, the event fit's and the event posterior's likelihood) solves the events
+one after another on CPU (``jax.lax.map``), vmapped elsewhere. This script measures both on
+CPU, side by side in one process, on the bundled recordings:
+
+1. One evaluation of the event model (r and its Jacobian blocks, forward mode) on the 16
+   slips of data/colas2019 (4 recordings, 4 slips each, as ``--max-events 4`` draws them), at
+   the fit's start: first call (trace, compile, run) and the median of later calls, and the
+   largest difference between the two results relative to the largest value.
+2. The whole ``fitting.fit_events`` on the same 16 slips, and on the 4 slips of one
+   recording (k168_V1100, ``random_F0``, as notebooks/05_posterior.ipynb), both ways (the
+   program compiled anew for each), with the iterations and the largest parameter
+   difference.
+3. (not with ``--quick``) The event posterior of those 4 slips (2 chains, 40 warmup + 40
+   draws, seed 0), both ways: wall time and the sampler's own ``leapfrog_step_s``. The
+   sampler's chains are vmapped as well, and there one batch of every chain's events is
+   the faster: the posterior passes ``vmap_events=True``.
+
+Timings move with the machine's load; compare the two columns of one run, not runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import fitting  # noqa: E402
+from fitting import _event_fit, _event_posterior  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+ORIGINAL = _event_fit._evaluate
+
+
+def use(vmapped: bool):
+    """Make the event fit and posterior evaluate the events vmapped or one by one."""
+
+    def fn(*args, **kwargs):
+        kwargs["vmap_events"] = vmapped  # the callers pass their default, None
+        return ORIGINAL(*args, **kwargs)
+
+    _event_fit._evaluate = fn
+    _event_posterior._evaluate = fn
+
+
+def evaluation(problem, theta):
+    t = time.perf_counter()
+    first = problem.evaluate(theta)
+    first_s = time.perf_counter() - t
+    times = []
+    for i in range(5):
+        t = time.perf_counter()
+        problem.evaluate(theta + 1e-9 * (i + 1))
+        times.append(time.perf_counter() - t)
+    return first, first_s, float(np.median(times))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="skip the posterior (item 3)")
+    args = parser.parse_args(argv)
+    print(f"backend {jax.default_backend()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
+
+    ds = fitting.load_dataset(ROOT / "data" / "colas2019")
+    recs, evs, _ = fitting.dataset_recordings(ds, max_events=4)
+
+    print("\n1. one evaluation of the event model, 16 slips of 4 recordings (r, J blocks)")
+    out = {}
+    for vmapped in (False, True):
+        use(vmapped)
+        problem = fitting.EventProblem(recs, evs)
+        res, first_s, per_call = evaluation(problem, problem.theta0)
+        out[vmapped] = res
+        name = "vmapped" if vmapped else "one by one"
+        print(f"   {name:11s} first call {first_s:6.1f} s   per call {1e3 * per_call:7.1f} ms")
+        out[(vmapped, "t")] = per_call
+    diff = max(
+        float(np.nanmax(np.abs(a - b)) / max(np.nanmax(np.abs(a)), 1e-300))
+        for a, b in zip(out[False][:3], out[True][:3], strict=True)
+    )
+    ratio = out[(True, "t")] / out[(False, "t")]
+    print(f"   vmapped / one by one: {ratio:.2f}x per call; largest difference {diff:.1e} relative")
+
+    recs4, evs4, _ = fitting.dataset_recordings(ds, curves=["k168_V1100.csv.gz"], max_events=4)
+    for title, r, e, random_F0 in (
+        ("the same 16 slips", recs, evs, False),
+        ("the 4 slips of k168_V1100 (one recording, random F0)", recs4, evs4, True),
+    ):
+        print(f"\n2. fitting.fit_events on {title}, compiled anew each way")
+        fits = {}
+        for vmapped in (False, True):
+            use(vmapped)
+            jax.clear_caches()
+            t = time.perf_counter()
+            problem = fitting.EventProblem(r, e, random_F0=random_F0)
+            fit = fitting.fit_events(r, e, problem=problem, progress=False)
+            wall = time.perf_counter() - t
+            fits[vmapped] = (fit, wall)
+            name = "vmapped" if vmapped else "one by one"
+            print(f"   {name:11s} {wall:6.1f} s   {fit.iterations} iterations   {fit.converged=}")
+        a, b = fits[False][0], fits[True][0]
+        rel = {k: abs(a.params[k] - b.params[k]) / abs(b.params[k]) for k in a.params}
+        print(
+            f"   vmapped / one by one: {fits[True][1] / fits[False][1]:.2f}x; loss "
+            f"{abs(a.loss - b.loss) / b.loss:.1e} apart relative; parameters (relative) "
+            + ", ".join(f"{k} {v:.1e}" for k, v in rel.items())
+        )
+        print("   (an α the slips do not bound, run off to large values, moves with rounding)")
+
+    if not args.quick:
+        print("\n3. event posterior, 4 slips of k168_V1100 (random F0), 2 chains x (40 + 40)")
+        posts = {}
+        for vmapped in (False, True):
+            use(vmapped)
+            jax.clear_caches()
+            t = time.perf_counter()
+            problem = fitting.EventProblem(recs4, evs4, random_F0=True)
+            levels = fitting.fit_events(recs4, evs4, problem=problem, progress=False)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fitting.PosteriorWarning)
+                post = fitting.sample_event_posterior(
+                    recs4, evs4, problem=problem, fit_result=levels, chains=2,
+                    warmup=40, samples=40, seed=0, progress=False,
+                )  # fmt: skip
+            wall = time.perf_counter() - t
+            tm = post.summary["timings"]
+            posts[vmapped] = (wall, tm["leapfrog_step_s"])
+            name = "vmapped" if vmapped else "one by one"
+            print(
+                f"   {name:11s} {wall:6.1f} s (fit and sampler)   "
+                f"{1e3 * tm['leapfrog_step_s']:.2f} ms per leapfrog step   "
+                f"compiling the sampler {tm['compile_s']:.1f} s"
+            )
+        print(
+            f"   vmapped / one by one: {posts[True][1] / posts[False][1]:.2f}x per leapfrog "
+            f"step, {posts[True][0] / posts[False][0]:.2f}x wall"
+        )
+    use(jax.default_backend() != "cpu")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
