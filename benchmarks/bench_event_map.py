@@ -15,7 +15,8 @@ CPU, side by side in one process, on the bundled recordings:
    program compiled anew for each), with the iterations and the largest parameter
    difference.
 3. (not with ``--quick``) The event posterior of those 4 slips (2 chains, 40 warmup + 40
-   draws, seed 0), both ways: wall time and the sampler's own ``leapfrog_step_s``. The
+   draws, seed 0), both ways, each from its own fit of item 2: wall time (mode search,
+   compilation, sampling) and the sampler's own ``leapfrog_step_s``. The
    sampler's chains are vmapped as well, and there one batch of every chain's events is
    the faster: the posterior passes ``vmap_events=True``.
 
@@ -106,7 +107,7 @@ def main(argv=None) -> int:
             problem = fitting.EventProblem(r, e, random_F0=random_F0)
             fit = fitting.fit_events(r, e, problem=problem, progress=False)
             wall = time.perf_counter() - t
-            fits[vmapped] = (fit, wall)
+            fits[vmapped] = (fit, wall, problem)
             name = "vmapped" if vmapped else "one by one"
             print(f"   {name:11s} {wall:6.1f} s   {fit.iterations} iterations   {fit.converged=}")
         a, b = fits[False][0], fits[True][0]
@@ -116,7 +117,8 @@ def main(argv=None) -> int:
             f"{abs(a.loss - b.loss) / b.loss:.1e} apart relative; parameters (relative) "
             + ", ".join(f"{k} {v:.1e}" for k, v in rel.items())
         )
-        print("   (an α the slips do not bound, run off to large values, moves with rounding)")
+        print("   (where the slips bound α and b from one side only, they move with rounding)")
+    fits4 = fits  # the 4 slips' fits, each variant's own: the posteriors start from them
 
     if not args.quick:
         print("\n3. event posterior, 4 slips of k168_V1100 (random F0), 2 chains x (40 + 40)")
@@ -125,8 +127,7 @@ def main(argv=None) -> int:
             use(vmapped)
             jax.clear_caches()
             t = time.perf_counter()
-            problem = fitting.EventProblem(recs4, evs4, random_F0=True)
-            levels = fitting.fit_events(recs4, evs4, problem=problem, progress=False)
+            levels, _, problem = fits4[vmapped]
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", fitting.PosteriorWarning)
                 post = fitting.sample_event_posterior(
@@ -138,7 +139,7 @@ def main(argv=None) -> int:
             posts[vmapped] = (wall, tm["leapfrog_step_s"])
             name = "vmapped" if vmapped else "one by one"
             print(
-                f"   {name:11s} {wall:6.1f} s (fit and sampler)   "
+                f"   {name:11s} {wall:6.1f} s (sampler)   "
                 f"{1e3 * tm['leapfrog_step_s']:.2f} ms per leapfrog step   "
                 f"compiling the sampler {tm['compile_s']:.1f} s"
             )

@@ -426,9 +426,9 @@ def _evaluate(
     Vmapped, the events' adaptive solves run in lockstep (every while loop takes the steps
     of its slowest event, and each step carries every event's state), which on XLA:CPU
     costs the least-squares fit more than batching saves: on the 16 slips of
-    data/colas2019 (4 recordings, ``--max-events 4``) one evaluation took 3.4x as long
-    vmapped and the whole ``fit_events`` 2.7x (36.1 against 13.5 s); on one recording's
-    slips the fit took 1.3-1.4x as long (``benchmarks/bench_event_map.py``). The
+    data/colas2019 (4 recordings, ``--max-events 4``) one evaluation took 3.4-4.3x as long
+    vmapped and the whole ``fit_events`` 2.7x (30-36 against 11-13 s); on one recording's
+    4 slips the fit took 1.2-1.3x as long (``benchmarks/bench_event_map.py``). The
     posterior, whose chains are vmapped as well, passes True (see there). Both give the
     same values up to rounding (tests/test_event_fit.py)."""
     nf = len(free)

@@ -211,10 +211,10 @@ class _EventTarget:
                 slide_on=True,
                 random_F0=rF0,
                 # Vmapped, unlike the least-squares fit's events: inside the sampler the
-                # chains are vmapped too, and one batch of every chain's events took half
-                # the time per leapfrog step of the events one after another (5.6 against
-                # 11.1 ms on notebooks/05_posterior.ipynb's 4 slips, 2 chains;
-                # benchmarks/bench_event_map.py).
+                # chains are vmapped too, and one batch of every chain's events took
+                # 0.35-0.51x the time per leapfrog step of the events one after another
+                # (4.3-5.6 against 11.1-12.2 ms on notebooks/05_posterior.ipynb's 4 slips,
+                # 2 chains; benchmarks/bench_event_map.py).
                 vmap_events=True,
             )
             return r, Jg, Je, ok
