@@ -10,10 +10,12 @@ CPU, side by side in one process, on the bundled recordings:
    slips of data/colas2019 (4 recordings, 4 slips each, as ``--max-events 4`` draws them), at
    the fit's start: first call (trace, compile, run) and the median of later calls, and the
    largest difference between the two results relative to the largest value.
-2. The whole ``fitting.fit_events`` on the same 16 slips, and on the 4 slips of one
-   recording (k168_V1100, ``random_F0``, as notebooks/05_posterior.ipynb), both ways (the
-   program compiled anew for each), with the iterations and the largest parameter
-   difference.
+2. The whole ``fitting.fit_events`` on the same 16 slips, on the 4 slips of one
+   recording (k168_V1100, ``random_F0``, as notebooks/05_posterior.ipynb) and on 40
+   catalogued slips of one synthetic recording (tests/recordings.py, with creep, as
+   tests/test_event_fit.py's command-line test), both ways (the program compiled anew for
+   each), with the iterations and the parameter differences. Several recordings' slips
+   are fitted one after another by default, one recording's vmapped.
 3. (not with ``--quick``) The event posterior of those 4 slips (2 chains, 40 warmup + 40
    draws, seed 0), both ways, each from its own fit of item 2: wall time (mode search,
    compilation, sampling) and the sampler's own ``leapfrog_step_s``. The
@@ -27,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -41,6 +45,9 @@ import fitting  # noqa: E402
 from fitting import _event_fit, _event_posterior  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+from recordings import synthetic_recording  # noqa: E402  (tests/: the independent generator)
+
 ORIGINAL = _event_fit._evaluate
 
 
@@ -94,9 +101,23 @@ def main(argv=None) -> int:
     print(f"   vmapped / one by one: {ratio:.2f}x per call; largest difference {diff:.1e} relative")
 
     recs4, evs4, _ = fitting.dataset_recordings(ds, curves=["k168_V1100.csv.gz"], max_events=4)
+    syn = synthetic_recording(
+        k=168.0, M=0.0307, V=1e-4, alpha=98.0, b=0.73, F0=0.30, F1=0.12, F1_sd=0.02,
+        n_events=40, noise=1e-3, spike_rate=0.002, spike_size=0.02, creep=0.05, seed=7,
+    )  # fmt: skip
+    syn_dir = Path(tempfile.mkdtemp())  # a dataset on disk, catalogued as the command line does
+    np.savetxt(syn_dir / "rec.csv", np.column_stack([syn["t"], syn["F"]]), delimiter=",",
+               header="t_s,F_over_Mg", comments="")  # fmt: skip
+    (syn_dir / "dataset.toml").write_text(
+        'title = "synthetic"\nreference = "tests/recordings.py"\n\n[[curves]]\n'
+        'file = "rec.csv"\nkind = "force_series"\nx_unit = "s"\ny_unit = "1"\n'
+        "k = 168.0\nM = 0.0307\nV = 1e-4\n"
+    )
+    syn_recs, syn_evs, _ = fitting.dataset_recordings(fitting.load_dataset(syn_dir))
     for title, r, e, random_F0 in (
         ("the same 16 slips", recs, evs, False),
         ("the 4 slips of k168_V1100 (one recording, random F0)", recs4, evs4, True),
+        ("40 catalogued slips of one synthetic recording (creep)", syn_recs, syn_evs, False),
     ):
         print(f"\n2. fitting.fit_events on {title}, compiled anew each way")
         fits = {}

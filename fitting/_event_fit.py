@@ -335,6 +335,12 @@ class EventProblem:
         return tuple(np.asarray(x) for x in out)
 
     def _call(self, a, theta, scale, tau, vmap_events=None):
+        if vmap_events is None and np.unique(self.event_recording).size == 1:
+            # One recording's slips (one rig) take much the same steps, and there one batch
+            # is the faster: 40 catalogued slips of one synthetic recording were fitted in
+            # 9.4-9.8 s vmapped against 12.3-13.7 s one by one; across recordings the
+            # lockstep costs more than the batch saves (see _evaluate).
+            vmap_events = True
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
@@ -425,12 +431,13 @@ def _evaluate(
     ``lax.map`` (False); default: one after another on CPU, vmapped on other backends.
     Vmapped, the events' adaptive solves run in lockstep (every while loop takes the steps
     of its slowest event, and each step carries every event's state), which on XLA:CPU
-    costs the least-squares fit more than batching saves: on the 16 slips of
-    data/colas2019 (4 recordings, ``--max-events 4``) one evaluation took 3.4-4.3x as long
-    vmapped and the whole ``fit_events`` 2.7x (30-36 against 11-13 s); on one recording's
-    4 slips the fit took 1.2-1.3x as long (``benchmarks/bench_event_map.py``). The
-    posterior, whose chains are vmapped as well, passes True (see there). Both give the
-    same values up to rounding (tests/test_event_fit.py)."""
+    costs the least-squares fit more than batching saves when the slips come from several
+    recordings: on the 16 slips of data/colas2019 (4 recordings, ``--max-events 4``) one
+    evaluation took 3.4-4.3x as long vmapped and the whole ``fit_events`` 2.7x (30-36
+    against 11-13 s; ``benchmarks/bench_event_map.py``). One recording's slips are alike,
+    and there the batch wins per evaluation: ``EventProblem`` passes True for a single
+    recording, and the posterior, whose chains are vmapped as well, always (see there).
+    Both give the same values up to rounding (tests/test_event_fit.py)."""
     nf = len(free)
     opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 
