@@ -168,7 +168,7 @@ def main(argv=None) -> int:
             f"   vmapped / one by one: {posts[True][1] / posts[False][1]:.2f}x per leapfrog "
             f"step, {posts[True][0] / posts[False][0]:.2f}x wall"
         )
-    use(jax.default_backend() != "cpu")
+    _event_fit._evaluate = _event_posterior._evaluate = ORIGINAL
     return 0
 
 

@@ -311,6 +311,11 @@ class EventProblem:
 
     # ------------------------------------------------------------------ model (JAX)
     def _build(self):
+        # One recording's slips (one rig) take much the same steps, and there one batch is
+        # the faster: 40 catalogued slips of one synthetic recording were fitted in 9.4-9.8 s
+        # vmapped against 12.3-13.7 s one by one; across recordings the lockstep costs more
+        # than the batch saves, and _evaluate's default decides (see there).
+        self._vmap_events = True if np.unique(self.event_recording).size == 1 else None
         self._args = dict(
             tau_mask=jnp.asarray(self.mask),
             weight=jnp.asarray(self.weight),
@@ -335,12 +340,8 @@ class EventProblem:
         return tuple(np.asarray(x) for x in out)
 
     def _call(self, a, theta, scale, tau, vmap_events=None):
-        if vmap_events is None and np.unique(self.event_recording).size == 1:
-            # One recording's slips (one rig) take much the same steps, and there one batch
-            # is the faster: 40 catalogued slips of one synthetic recording were fitted in
-            # 9.4-9.8 s vmapped against 12.3-13.7 s one by one; across recordings the
-            # lockstep costs more than the batch saves (see _evaluate).
-            vmap_events = True
+        if vmap_events is None:
+            vmap_events = self._vmap_events
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),

@@ -103,8 +103,9 @@ def test_bad_recordings_raise_clear_errors(recording):
 
 
 def test_events_one_after_another_equal_the_vmapped_events(recording, result):
-    """The event model solves the events one after another on CPU (``lax.map``), vmapped
-    on other backends: at the fitted θ the two give the same residuals, Jacobian blocks,
+    """The event model solves slips of several recordings one after another on CPU
+    (``lax.map``) and vmaps them otherwise (one recording, as here; other backends; the
+    posterior's sampler): at the fitted θ the two give the same residuals, Jacobian blocks,
     model force and slip durations up to rounding, and flag the same events (measured,
     relative to each quantity's largest value: r 1.1e-13, J_shared 1.5e-13, J_event 2.0e-12,
     F 5.5e-15, slip durations 6.5e-12; the adaptive solves' rounding differs)."""
