@@ -312,7 +312,8 @@ def bench_throughput(n, chunk_sizes, repeats):
 def bench_scipy(batch, n_points, granfric_rate, granfric_single):
     ks, Vs, res = batch
     section(
-        f"A3  scipy reference (tests/reference.py, DOP853), {n_points} random points of the A2 batch"
+        f"A3  scipy reference (tests/reference.py, DOP853), {n_points} random points"
+        " of the A2 batch"
     )
     idx = np.random.default_rng(0).choice(len(ks), size=n_points, replace=False)
     p = PARAMS
@@ -437,7 +438,8 @@ def print_table():
     print("\n" + "=" * 100)
     print("granfric core benchmark summary")
     print(
-        f"jax {jax.__version__}, diffrax {diffrax.__version__}, {len(jax.devices())} XLA CPU devices, "
+        f"jax {jax.__version__}, diffrax {diffrax.__version__}, "
+        f"{len(jax.devices())} XLA CPU devices, "
         f"{os.cpu_count()} cores, load avg at end {os.getloadavg()[0]:.2f}"
     )
     w1 = max(len(r[0]) for r in ROWS if r[1] is not None)

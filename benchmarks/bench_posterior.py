@@ -111,8 +111,10 @@ def main():
         f"CPU time of the run: {cpu:.0f} s (on a shared machine the wall time above includes "
         "waiting for the cores; CPU time / 2 bounds the wall time on 2 idle cores from below)"
     )
-    verdict = "" if args.recording else " (requirement <= 600 s) " + (
-        "PASS" if elapsed <= 600 else "FAIL"
+    verdict = (
+        ""
+        if args.recording
+        else " (requirement <= 600 s) " + ("PASS" if elapsed <= 600 else "FAIL")
     )
     print(
         f"whole process: {what}, {args.chains} chains x {args.samples} draws "
@@ -133,6 +135,7 @@ def main():
         f"per warmup step {tm['leapfrog_per_warmup_step']:.1f}"
     )
     print(f"  divergences {post['divergences']}, draws {post['draws']}")
+
     def num(x, spec):  # diagnostics of a chain that never moved are null in the JSON
         return "n/a" if x is None else format(x, spec)
 

@@ -243,8 +243,8 @@ def gradients(eps_list):
             {
                 "eps": eps,
                 "seconds": time.perf_counter() - t0,
-                "period": dict(zip(GRAD_NAMES, map(float, err[0]))),
-                "amplitude": dict(zip(GRAD_NAMES, map(float, err[1]))),
+                "period": dict(zip(GRAD_NAMES, map(float, err[0]), strict=True)),
+                "amplitude": dict(zip(GRAD_NAMES, map(float, err[1]), strict=True)),
             }
         )
         log(
@@ -252,8 +252,8 @@ def gradients(eps_list):
             f"{np.array2string(err[1], precision=2)} ({rows[-1]['seconds']:.1f} s)"
         )
     exact = {
-        "period": dict(zip(GRAD_NAMES, map(float, J_exact[0]))),
-        "amplitude": dict(zip(GRAD_NAMES, map(float, J_exact[1]))),
+        "period": dict(zip(GRAD_NAMES, map(float, J_exact[0]), strict=True)),
+        "amplitude": dict(zip(GRAD_NAMES, map(float, J_exact[1]), strict=True)),
     }
     return {"exact": exact, "rows": rows}
 
@@ -301,9 +301,11 @@ def markdown(res):
             )
         lines.append("")
     lines += [
-        "#### Spurious creep at the default scale ε = 1e-4 (requirement ≤ 1e-3 of the slip distance)",
+        "#### Spurious creep at the default scale ε = 1e-4"
+        " (requirement ≤ 1e-3 of the slip distance)",
         "",
-        "| case | creep per stick (m) | slip distance (m) | fraction | estimate η t_c (m) | verdict |",
+        "| case | creep per stick (m) | slip distance (m) | fraction | estimate η t_c (m)"
+        " | verdict |",
         "|---|---|---|---|---|---|",
     ]
     for key, rows in res["creep"].items():
@@ -379,7 +381,8 @@ def plot(res):
     n_panels = len(res["observables"]) + (1 if res.get("gradients") else 0)
     fig, axes = plt.subplots(1, n_panels, figsize=(4.6 * n_panels, 4.4), sharey=True)
     markers = dict(period="o", amplitude="s", v_max="^", slip_duration="v")
-    for ax, (key, case) in zip(axes, res["observables"].items()):
+    # strict=False: a last panel, when there is one, holds the gradients
+    for ax, (key, case) in zip(axes, res["observables"].items(), strict=False):
         eps = np.asarray([r["eps"] for r in case["rows"]])
         for o in OBS:
             ax.loglog(
