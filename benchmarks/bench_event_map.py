@@ -16,11 +16,15 @@ CPU, side by side in one process, on the bundled recordings:
    tests/test_event_fit.py's command-line test), both ways (the program compiled anew for
    each), with the iterations and the parameter differences. Several recordings' slips
    are fitted one after another by default, one recording's vmapped.
-3. (not with ``--quick``) The event posterior of those 4 slips (2 chains, 40 warmup + 40
-   draws, seed 0), both ways, each from its own fit of item 2: wall time (mode search,
-   compilation, sampling) and the sampler's own ``leapfrog_step_s``. The
-   sampler's chains are vmapped as well, and there one batch of every chain's events is
-   the faster: the posterior passes ``vmap_events=True``.
+3. (not with ``--quick``) The event posterior of the 4 slips of k168_V1100 (2 chains, 40
+   warmup + 40 draws, seed 0), both ways, each from its own fit of item 2: wall time (mode
+   search, compilation, sampling) and the sampler's own ``leapfrog_step_s``. The
+   sampler's chains are vmapped as well; for one recording's slips one batch of every
+   chain's events is the faster.
+4. (not with ``--quick``) The event posterior of the 16 slips of 4 recordings (random F0,
+   2 chains, 5 warmup + 5 draws, trees of depth 4 at most), both ways from one fit. The
+   posterior follows the fit's rule: one recording's slips vmapped, several recordings'
+   one after another.
 
 Timings move with the machine's load; compare the two columns of one run, not runs.
 """
@@ -74,9 +78,38 @@ def evaluation(problem, theta):
     return first, first_s, float(np.median(times))
 
 
+def posterior_both_ways(recs, evs, fits, **settings):
+    """The event posterior from each variant's own fit, one by one and vmapped (seed 0)."""
+    posts = {}
+    for vmapped in (False, True):
+        use(vmapped)
+        jax.clear_caches()
+        t = time.perf_counter()
+        fit, _, problem = fits[vmapped]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fitting.PosteriorWarning)
+            post = fitting.sample_event_posterior(
+                recs, evs, problem=problem, fit_result=fit, chains=2, seed=0, progress=False,
+                **settings,
+            )  # fmt: skip
+        wall = time.perf_counter() - t
+        tm = post.summary["timings"]
+        posts[vmapped] = (wall, tm["leapfrog_step_s"])
+        name = "vmapped" if vmapped else "one by one"
+        print(
+            f"   {name:11s} {wall:6.1f} s (sampler)   "
+            f"{1e3 * tm['leapfrog_step_s']:.2f} ms per leapfrog step   "
+            f"compiling the sampler {tm['compile_s']:.1f} s"
+        )
+    print(
+        f"   vmapped / one by one: {posts[True][1] / posts[False][1]:.2f}x per leapfrog "
+        f"step, {posts[True][0] / posts[False][0]:.2f}x wall"
+    )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="skip the posterior (item 3)")
+    parser.add_argument("--quick", action="store_true", help="skip the posteriors (items 3, 4)")
     args = parser.parse_args(argv)
     print(f"backend {jax.default_backend()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
 
@@ -114,10 +147,11 @@ def main(argv=None) -> int:
         "k = 168.0\nM = 0.0307\nV = 1e-4\n"
     )
     syn_recs, syn_evs, _ = fitting.dataset_recordings(fitting.load_dataset(syn_dir))
-    for title, r, e, random_F0 in (
-        ("the same 16 slips", recs, evs, False),
-        ("the 4 slips of k168_V1100 (one recording, random F0)", recs4, evs4, True),
-        ("40 catalogued slips of one synthetic recording (creep)", syn_recs, syn_evs, False),
+    fits_of = {}  # case -> {vmapped: (fit, wall, problem)}: the posteriors start from them
+    for case, title, r, e, random_F0 in (
+        ("16", "the same 16 slips", recs, evs, False),
+        ("4", "the 4 slips of k168_V1100 (one recording, random F0)", recs4, evs4, True),
+        ("40", "40 catalogued slips of one synthetic recording (creep)", syn_recs, syn_evs, False),
     ):
         print(f"\n2. fitting.fit_events on {title}, compiled anew each way")
         fits = {}
@@ -139,35 +173,19 @@ def main(argv=None) -> int:
             + ", ".join(f"{k} {v:.1e}" for k, v in rel.items())
         )
         print("   (where the slips bound α and b from one side only, they move with rounding)")
-    fits4 = fits  # the 4 slips' fits, each variant's own: the posteriors start from them
+        fits_of[case] = fits
 
     if not args.quick:
         print("\n3. event posterior, 4 slips of k168_V1100 (random F0), 2 chains x (40 + 40)")
-        posts = {}
-        for vmapped in (False, True):
-            use(vmapped)
-            jax.clear_caches()
-            t = time.perf_counter()
-            levels, _, problem = fits4[vmapped]
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", fitting.PosteriorWarning)
-                post = fitting.sample_event_posterior(
-                    recs4, evs4, problem=problem, fit_result=levels, chains=2,
-                    warmup=40, samples=40, seed=0, progress=False,
-                )  # fmt: skip
-            wall = time.perf_counter() - t
-            tm = post.summary["timings"]
-            posts[vmapped] = (wall, tm["leapfrog_step_s"])
-            name = "vmapped" if vmapped else "one by one"
-            print(
-                f"   {name:11s} {wall:6.1f} s (sampler)   "
-                f"{1e3 * tm['leapfrog_step_s']:.2f} ms per leapfrog step   "
-                f"compiling the sampler {tm['compile_s']:.1f} s"
-            )
-        print(
-            f"   vmapped / one by one: {posts[True][1] / posts[False][1]:.2f}x per leapfrog "
-            f"step, {posts[True][0] / posts[False][0]:.2f}x wall"
-        )
+        posterior_both_ways(recs4, evs4, fits_of["4"], warmup=40, samples=40)
+        print("\n4. event posterior, the 16 slips of 4 recordings (random F0), 2 chains x (5 + 5),")
+        print("   trees of depth 4 at most (one recording's slips: 0.4-0.9 s, 1000-2240 samples)")
+        use(False)  # one fit (one by one, the default here) for both posteriors
+        problem = fitting.EventProblem(recs, evs, random_F0=True)
+        fit = fitting.fit_events(recs, evs, problem=problem, progress=False)
+        both = (fit, None, problem)
+        posterior_both_ways(recs, evs, {False: both, True: both}, warmup=5, samples=5,
+                            max_doublings=4)  # fmt: skip
     _event_fit._evaluate = _event_posterior._evaluate = ORIGINAL
     return 0
 

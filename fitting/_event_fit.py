@@ -314,7 +314,8 @@ class EventProblem:
         # One recording's slips (one rig) take much the same steps, and there one batch is
         # the faster: 40 catalogued slips of one synthetic recording were fitted in 9.4-9.8 s
         # vmapped against 12.3-13.7 s one by one; across recordings the lockstep costs more
-        # than the batch saves, and _evaluate's default decides (see there).
+        # than the batch saves, and _evaluate's default decides (see there). The posterior
+        # sampler follows the same rule.
         self._vmap_events = True if np.unique(self.event_recording).size == 1 else None
         self._args = dict(
             tau_mask=jnp.asarray(self.mask),
@@ -437,8 +438,8 @@ def _evaluate(
     evaluation took 3.4-4.3x as long vmapped and the whole ``fit_events`` 2.7x (30-36
     against 11-13 s; ``benchmarks/bench_event_map.py``). One recording's slips are alike,
     and there the batch wins per evaluation: ``EventProblem`` passes True for a single
-    recording, and the posterior, whose chains are vmapped as well, always (see there).
-    Both give the same values up to rounding (tests/test_event_fit.py)."""
+    recording, and the posterior, whose chains are vmapped as well, follows the same rule
+    (see there). Both give the same values up to rounding (tests/test_event_fit.py)."""
     nf = len(free)
     opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 

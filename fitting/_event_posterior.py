@@ -190,6 +190,7 @@ class _EventTarget:
             a["start"],
         )
         free = problem.free
+        vmap_events = problem._vmap_events
         real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
         self.n_real = int(problem.mask.sum())
 
@@ -210,12 +211,13 @@ class _EventTarget:
                 free=free,
                 slide_on=True,
                 random_F0=rF0,
-                # Vmapped, unlike the least-squares fit's events: inside the sampler the
-                # chains are vmapped too, and one batch of every chain's events took
-                # 0.35-0.51x the time per leapfrog step of the events one after another
-                # (4.3-5.6 against 11.1-12.2 ms on notebooks/05_posterior.ipynb's 4 slips,
-                # 2 chains; benchmarks/bench_event_map.py).
-                vmap_events=True,
+                # The least-squares fit's rule (EventProblem: one recording's slips
+                # vmapped, several recordings' one after another on CPU), though the chains
+                # are vmapped too: with 2 chains a leapfrog step took 4.3 ms vmapped against
+                # 9.1 ms one by one on notebooks/05_posterior.ipynb's 4 slips of one
+                # recording, and 2515 ms against 589 ms on the 16 slips of data/colas2019's
+                # 4 recordings (benchmarks/bench_event_map.py).
+                vmap_events=vmap_events,
             )
             return r, Jg, Je, ok
 

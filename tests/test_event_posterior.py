@@ -194,6 +194,38 @@ def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_n
             assert np.abs(J_coarse - J_fine).max() < 3e-6 * np.abs(J_fine).max()
 
 
+def test_the_likelihood_of_several_recordings_slips_one_after_another_equals_vmapped(
+    synthetic,
+):
+    """Slips of several recordings go one after another in the sampler's likelihood as in
+    the fit (``lax.map`` on CPU; one recording's are vmapped): the fixture's recording given
+    as two recordings of 4 slips each, its blocks (residuals with the re-stick row, both
+    Jacobian blocks, flags) equal the vmapped ones up to rounding, at the start and at two
+    points 0.05 away in every coordinate (measured, relative to each block's largest value:
+    r 1.0e-13, J_shared 1.4e-13, J_event 6.1e-13; the adaptive solves' rounding differs)."""
+    from fitting._event_posterior import SAMPLER_ATOL, SAMPLER_RTOL, _EventTarget
+
+    rec = synthetic[0]
+    one = dict(t=rec["t"], F=rec["F"], **SYN_RIG)
+    problem = fitting.EventProblem([one, one], [rec["events"][:4], rec["events"][4:]])
+    assert problem._vmap_events is None  # several recordings: _evaluate's CPU default
+    prior = fitting_event_posterior.default_event_priors(problem)
+    mapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    problem._vmap_events = True
+    vmapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    rng = np.random.default_rng(1)
+    worst = np.zeros(3)
+    for step in (0.0, 0.05, 0.05):
+        theta = jnp.asarray(problem.theta0 + step * rng.standard_normal(problem.theta0.size))
+        a = [np.asarray(x) for x in mapped.blocks(theta)]
+        b = [np.asarray(x) for x in vmapped.blocks(theta)]
+        np.testing.assert_array_equal(a[3], b[3])
+        assert a[3].all()
+        for i in range(3):
+            worst[i] = max(worst[i], np.abs(a[i] - b[i]).max() / np.abs(b[i]).max())
+    assert np.all(worst <= [1e-12, 1e-12, 5e-12]), worst
+
+
 def test_summary_has_the_documented_keys(synthetic):
     _, _, post, _ = synthetic
     s = post.summary
