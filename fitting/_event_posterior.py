@@ -213,10 +213,10 @@ class _EventTarget:
                 random_F0=rF0,
                 # The least-squares fit's rule (EventProblem: one recording's slips
                 # vmapped, several recordings' one after another on CPU), though the chains
-                # are vmapped too: with 2 chains a leapfrog step took 4.3 ms vmapped against
-                # 9.1 ms one by one on notebooks/05_posterior.ipynb's 4 slips of one
-                # recording, and 2515 ms against 589 ms on the 16 slips of data/colas2019's
-                # 4 recordings (benchmarks/bench_event_map.py).
+                # are vmapped too: with 2 chains a leapfrog step took 4.3-6.4 ms vmapped
+                # against 9.1-9.4 ms one by one on notebooks/05_posterior.ipynb's 4 slips of
+                # one recording, and 2166-2515 ms against 589-764 ms on the 16 slips of
+                # data/colas2019's 4 recordings (benchmarks/bench_event_map.py, two runs).
                 vmap_events=vmap_events,
             )
             return r, Jg, Je, ok
