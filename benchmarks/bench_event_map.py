@@ -78,14 +78,15 @@ def evaluation(problem, theta):
     return first, first_s, float(np.median(times))
 
 
-def posterior_both_ways(recs, evs, fits, **settings):
-    """The event posterior from each variant's own fit, one by one and vmapped (seed 0)."""
+def posterior_both_ways(recs, evs, starts, **settings):
+    """The event posterior one by one and vmapped (seed 0); ``starts``: vmapped -> (fit,
+    problem) the chains start from."""
     posts = {}
     for vmapped in (False, True):
         use(vmapped)
         jax.clear_caches()
         t = time.perf_counter()
-        fit, _, problem = fits[vmapped]
+        fit, problem = starts[vmapped]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fitting.PosteriorWarning)
             post = fitting.sample_event_posterior(
@@ -147,7 +148,7 @@ def main(argv=None) -> int:
         "k = 168.0\nM = 0.0307\nV = 1e-4\n"
     )
     syn_recs, syn_evs, _ = fitting.dataset_recordings(fitting.load_dataset(syn_dir))
-    fits_of = {}  # case -> {vmapped: (fit, wall, problem)}: the posteriors start from them
+    starts_of = {}  # case -> {vmapped: (fit, problem)}: the posteriors start from them
     for case, title, r, e, random_F0 in (
         ("16", "the same 16 slips", recs, evs, False),
         ("4", "the 4 slips of k168_V1100 (one recording, random F0)", recs4, evs4, True),
@@ -173,19 +174,18 @@ def main(argv=None) -> int:
             + ", ".join(f"{k} {v:.1e}" for k, v in rel.items())
         )
         print("   (where the slips bound α and b from one side only, they move with rounding)")
-        fits_of[case] = fits
+        starts_of[case] = {v: (f[0], f[2]) for v, f in fits.items()}
 
     if not args.quick:
         print("\n3. event posterior, 4 slips of k168_V1100 (random F0), 2 chains x (40 + 40)")
-        posterior_both_ways(recs4, evs4, fits_of["4"], warmup=40, samples=40)
+        posterior_both_ways(recs4, evs4, starts_of["4"], warmup=40, samples=40)
         print("\n4. event posterior, the 16 slips of 4 recordings (random F0), 2 chains x (5 + 5),")
         print("   trees of depth 4 at most (one recording's slips: 0.4-0.9 s, 1000-2240 samples)")
         use(False)  # one fit (one by one, the default here) for both posteriors
         problem = fitting.EventProblem(recs, evs, random_F0=True)
         fit = fitting.fit_events(recs, evs, problem=problem, progress=False)
-        both = (fit, None, problem)
-        posterior_both_ways(recs, evs, {False: both, True: both}, warmup=5, samples=5,
-                            max_doublings=4)  # fmt: skip
+        posterior_both_ways(recs, evs, dict.fromkeys((False, True), (fit, problem)), warmup=5,
+                            samples=5, max_doublings=4)  # fmt: skip
     _event_fit._evaluate = _event_posterior._evaluate = ORIGINAL
     return 0
 
