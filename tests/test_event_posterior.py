@@ -203,13 +203,18 @@ def test_the_likelihood_of_several_recordings_slips_one_after_another_equals_vma
     Jacobian blocks, flags) equal the vmapped ones up to rounding, at the start and at two
     points 0.05 away in every coordinate (measured, relative to each block's largest value:
     r 1.0e-13, J_shared 1.4e-13, J_event 6.1e-13; the adaptive solves' rounding differs)."""
-    from fitting._event_posterior import SAMPLER_ATOL, SAMPLER_RTOL, _EventTarget
+    from fitting._event_posterior import (
+        SAMPLER_ATOL,
+        SAMPLER_RTOL,
+        _EventTarget,
+        default_event_priors,
+    )
 
     rec = synthetic[0]
     one = dict(t=rec["t"], F=rec["F"], **SYN_RIG)
     problem = fitting.EventProblem([one, one], [rec["events"][:4], rec["events"][4:]])
     assert problem._vmap_events is None  # several recordings: _evaluate's CPU default
-    prior = fitting_event_posterior.default_event_priors(problem)
+    prior = default_event_priors(problem)
     mapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
     problem._vmap_events = True
     vmapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
