@@ -316,9 +316,25 @@ def random_threshold_slips(
 
 
 # ---------------------------------------------------------------------- sampled force
-def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions, velocity=False):
+#: From this many times τ on, a slip's force is read from the solve's dense output instead
+#: of being saved at each τ as the solver passes it (``diffrax.SaveAt(ts=τ)``). Saved at
+#: each τ, a vmapped batch of slips writes its output one time after another in a loop
+#: within the solver's loop, whose cost grows faster than the number of times: for 4 slips
+#: × 2 chains × 7 forward-mode tangents (the event posterior's likelihood of
+#: notebooks/05_posterior.ipynb, its windows padded to K) 5.7, 6.7, 8.6, 12.4 and 22.3 ms
+#: at K = 256, 512, 640, 768 and 1024, against 7.4, 8.0, 9.2, 8.6 and 10.8 ms from the dense
+#: output, whose buffer of ``max_steps`` steps is costlier for a few times; and 77 against
+#: 24 ms for the 4 slips of data/colas2019's k2254_V42 (K = 2240). Both read the same
+#: interpolant of the same steps: the values are the same (bit for bit in these cases).
+DENSE_FROM = 700
+
+
+def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions, velocity=False, dense=None):
     """Dimensionless spring force s (and, with ``velocity``, the slip velocity) at sorted τ
-    in [0, τ_end] along a slip from rest."""
+    in [0, τ_end] along a slip from rest; ``dense``: read from the dense output (default:
+    from ``DENSE_FROM`` times on)."""
+    if dense is None:
+        dense = tau.shape[0] >= DENSE_FROM
     sol = diffeqsolve(
         diffrax.ODETerm(_slip_field),
         opts.solver,
@@ -328,18 +344,19 @@ def _slip_force(d: Dimensionless, tau_end, tau, opts: SolverOptions, velocity=Fa
         jnp.stack([d.F_max, jnp.zeros((), d.a.dtype)]),
         args=(d,),
         stepsize_controller=diffrax.PIDController(rtol=opts.rtol, atol=opts.atol),
-        saveat=diffrax.SaveAt(ts=tau),
+        saveat=diffrax.SaveAt(dense=True) if dense else diffrax.SaveAt(ts=tau),
         max_steps=opts.max_steps,
         adjoint=opts.adjoint,
         throw=False,
     )
     ok = sol.result == diffrax.RESULTS.successful
+    ys = jax.vmap(sol.evaluate)(tau) if dense else sol.ys
     if velocity:
-        return sol.ys[:, 0], sol.ys[:, 1], ok
-    return sol.ys[:, 0], ok
+        return ys[:, 0], ys[:, 1], ok
+    return ys[:, 0], ok
 
 
-def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False):
+def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False, dense=None):
     """Force in M g at times τ (s, sorted) since the onset of a slip from rest at F_onset.
 
     A slip that does not re-stick gives NaN and status "undetermined". With ``slide_on``
@@ -371,10 +388,10 @@ def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False)
         tau_end = jnp.where(restuck, r["t_end"], 1.0)
     if slide_on:
         s_slip, v_slip, ok = _slip_force(
-            d, tau_end, jnp.clip(tt, 0.0, tau_end), opts, velocity=True
+            d, tau_end, jnp.clip(tt, 0.0, tau_end), opts, velocity=True, dense=dense
         )
     else:
-        s_slip, ok = _slip_force(d, tau_end, jnp.clip(tt, 0.0, tau_end), opts)
+        s_slip, ok = _slip_force(d, tau_end, jnp.clip(tt, 0.0, tau_end), opts, dense=dense)
     after = r["s_end"] + d.a * (tt - tau_end)
     s = jnp.where(tt < 0, d.F_max + d.a * tt, jnp.where(tt > tau_end, after, s_slip))
     good = valid & restuck & ok

@@ -17,6 +17,7 @@ from helpers import assert_close_pairs
 from reference import reference_cycle, slip_profile
 
 import granfric as gf
+from granfric import _random_threshold
 
 PAPER = dict(alpha=146.99, b=0.392, F0=0.44, F1=0.22, n=2.0)
 FIG2 = dict(k=134.7, M=0.0109, V=113.33e-6)
@@ -87,11 +88,16 @@ def test_peak_time_is_the_deflection_maximum(fig2_events):
     assert_close_pairs({"t_peak - t_onset": (ev.t_peak[:2] - ev.t_onset[:2], s_peak)}, rtol=1e-8)
 
 
-def test_sampled_recording_follows_reference_slips(fig2_events):
+@pytest.mark.parametrize("fs", [20000.0, 40000.0])
+def test_sampled_recording_follows_reference_slips(fig2_events, fs):
+    """At 20 kHz a slip has fewer than ``DENSE_FROM`` samples and its force is saved at each
+    sample time; at 40 kHz more, and it is read from the solve's dense output."""
     p, a, ev = fig2_events
-    fs = 20000.0
     t, F = gf.sample_recording(p, a, ev, fs)
     assert np.all(np.diff(t) > 0) and t.size == int(np.ceil(float(ev.t_restick[-1]) * fs))
+    onset, restick = np.asarray(ev.t_onset), np.asarray(ev.t_restick)
+    longest = max(int(np.sum((t >= t0) & (t < t1))) for t0, t1 in zip(onset, restick, strict=True))
+    assert (longest >= _random_threshold.DENSE_FROM) == (fs > 20000.0), longest
     refs = _reference_slips(ev.F1_i, PAPER, FIG2)
     to_F = FIG2["k"] / (FIG2["M"] * 9.81)
     got, want = [], []
@@ -107,6 +113,38 @@ def test_sampled_recording_follows_reference_slips(fig2_events):
         {"slip force": (np.concatenate(got), np.concatenate(want)), "stick ramp": (F[stuck], ramp)},
         rtol=1e-9,  # measured 8.5e-11
     )
+
+
+def test_dense_and_saved_slip_forces_agree_with_their_tangents():
+    """A slip's force read from the solve's dense output (windows of ``DENSE_FROM`` samples
+    or more) and saved at each time are the same interpolant of the same steps: equal to
+    rounding, with their forward-mode derivatives (the event fit's and the posterior's), on
+    the posterior's sliding continuation, whose velocity is read the same way (measured: the
+    same bit for bit)."""
+    import diffrax
+
+    from granfric._exact import SolverOptions
+
+    opts = SolverOptions(rtol=1e-8, atol=1e-10, adjoint=diffrax.ForwardMode())
+    a = gf.Apparatus(**FIG2)
+    tau = jnp.linspace(-0.005, 0.06, _random_threshold.DENSE_FROM + 50)
+
+    def force(x, dense):
+        p = gf.FrictionParams(alpha=x[0], b=x[1], F0=x[2], F1=1.0, n=2.0)
+        F, T, _, v_min = _random_threshold._threshold_slip_force(
+            p, a, x[2] + x[3], tau, opts, slide_on=True, dense=dense
+        )
+        return jnp.concatenate([F, T[None], v_min[None]])
+
+    @jax.jit
+    def both(x):
+        return [(force(x, d), jax.jacfwd(force)(x, d)) for d in (True, False)]
+
+    (dense, J_dense), (saved, J_saved) = both(jnp.array([146.99, 0.392, 0.44, 0.26]))
+    assert np.all(np.isfinite(np.asarray(dense))) and np.all(np.isfinite(np.asarray(J_dense)))
+    scale = np.max(np.abs(np.asarray(saved))), np.max(np.abs(np.asarray(J_saved)))
+    assert np.max(np.abs(np.asarray(dense - saved))) <= 1e-14 * scale[0]
+    assert np.max(np.abs(np.asarray(J_dense - J_saved))) <= 1e-14 * scale[1]
 
 
 def test_other_parameters_match_reference():
