@@ -313,10 +313,11 @@ class EventProblem:
     def _build(self):
         # One recording's slips (one rig) take much the same steps, and there one batch is
         # the faster: 40 catalogued slips of one synthetic recording were fitted in 9.4-9.8 s
-        # vmapped against 12.3-13.7 s one by one; across recordings the lockstep costs more
-        # than the batch saves, and _evaluate's default decides (see there). The posterior
-        # sampler follows the same rule.
-        self._vmap_events = True if np.unique(self.event_recording).size == 1 else None
+        # vmapped against 12.3-13.7 s one by one. Across recordings the lockstep costs more
+        # than the batch saves, and every window would be padded to the longest of all: on
+        # CPU each recording is one run (_evaluate), the runs one after another
+        # (benchmarks/bench_event_map.py). The posterior's likelihood takes the same runs.
+        self._groups = self._runs_by_recording()
         self._args = dict(
             tau_mask=jnp.asarray(self.mask),
             weight=jnp.asarray(self.weight),
@@ -340,9 +341,27 @@ class EventProblem:
             out = self._call(a, theta, scale, tau)
         return tuple(np.asarray(x) for x in out)
 
-    def _call(self, a, theta, scale, tau, vmap_events=None):
-        if vmap_events is None:
-            vmap_events = self._vmap_events
+    def _runs_by_recording(self):
+        """``_evaluate``'s runs of events: on CPU one per recording, (first event, end,
+        longest window of the recording's events); elsewhere one of all events (None)."""
+        if jax.default_backend() != "cpu":
+            return None
+        rec = self.event_recording
+        starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])
+        ends = np.r_[starts[1:], rec.size]
+        return tuple(
+            (int(lo), int(hi), int(self.mask[lo:hi].sum(axis=1).max()))
+            for lo, hi in zip(starts, ends, strict=True)
+        )
+
+    def _runs(self, tau):
+        """The runs for model times ``tau`` (E, K'): the data's windows are cut to each
+        recording's longest, other times (plots) are kept whole."""
+        if self._groups is None or tau is self.tau:
+            return self._groups
+        return tuple((lo, hi, tau.shape[1]) for lo, hi, _ in self._groups)
+
+    def _call(self, a, theta, scale, tau, vmap_events=True, groups=None):
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
@@ -356,6 +375,7 @@ class EventProblem:
             free=self.free,
             random_F0=self.random_F0,
             vmap_events=vmap_events,
+            groups=self._runs(tau) if groups is None else groups,
         )
 
     def residuals(self, theta, scale=math.inf):
@@ -393,7 +413,7 @@ class EventProblem:
         )
 
 
-@gf_compile.jit(static_argnames=("free", "slide_on", "random_F0", "vmap_events"))
+@gf_compile.jit(static_argnames=("free", "slide_on", "random_F0", "vmap_events", "groups"))
 def _evaluate(
     theta,
     scale,
@@ -410,7 +430,8 @@ def _evaluate(
     free,
     slide_on=False,
     random_F0=False,
-    vmap_events=None,
+    vmap_events=True,
+    groups=None,
 ):
     """Residuals, their Jacobian blocks, model force and slip durations of every event,
     in one compiled function (module level: problems of one shape share it). A
@@ -429,17 +450,17 @@ def _evaluate(
     compiled program (the least-squares fit keeps granfric's defaults; the posterior passes
     ``fitting._event_posterior.SAMPLER_RTOL`` and ``SAMPLER_ATOL``).
 
-    ``vmap_events``: the events are vmapped (True) or solved one after another in a
-    ``lax.map`` (False); default: one after another on CPU, vmapped on other backends.
-    Vmapped, the events' adaptive solves run in lockstep (every while loop takes the steps
-    of its slowest event, and each step carries every event's state), which on XLA:CPU
-    costs the least-squares fit more than batching saves when the slips come from several
-    recordings: on the 16 slips of data/colas2019 (4 recordings, ``--max-events 4``) one
-    evaluation took 3.4-4.3x as long vmapped and the whole ``fit_events`` 2.7x (30-36
-    against 11-13 s; ``benchmarks/bench_event_map.py``). One recording's slips are alike,
-    and there the batch wins per evaluation: ``EventProblem`` passes True for a single
-    recording, and the posterior, whose chains are vmapped as well, follows the same rule
-    (see there). Both give the same values up to rounding (tests/test_event_fit.py)."""
+    ``groups``: ((first event, end, width), ...), contiguous runs of events solved one
+    run after another, each run's windows cut to its first ``width`` times (the rest of a
+    window is padding, and its outputs are filled in as the padding's would be: residuals
+    and derivatives 0, the force of the window's last time); default one run of all events
+    at full width. Within a run the events are vmapped (``vmap_events``) or solved one
+    after another in a ``lax.map`` (False). Vmapped, the events' adaptive solves run in
+    lockstep (every while loop takes the steps of its slowest event, and each step carries
+    every event's state), which pays within one recording, whose slips are alike, and
+    costs more than batching saves across recordings, each of whose windows were padded to
+    the longest of all: ``EventProblem`` makes one run per recording on CPU (see there).
+    All give the same values up to rounding (tests/test_event_fit.py)."""
     nf = len(free)
     opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 
@@ -481,11 +502,33 @@ def _evaluate(
         return r, J[:, :nf], J[:, nf:], ok, F, T
 
     xs = (e, app["k"], app["M"], app["V"], app["g"], shift_max, tau, y, mask, weight)
-    if vmap_events is None:
-        vmap_events = jax.default_backend() != "cpu"
-    if vmap_events:
-        return jax.vmap(one)(*xs)
-    return jax.lax.map(lambda x: one(*x), xs)
+    K = tau.shape[1]
+    runs = []
+    for lo, hi, width in groups or ((0, e.shape[0], K),):
+        part = [x[lo:hi] for x in xs]
+        part[6:9] = [x[:, :width] for x in part[6:9]]  # tau, y, mask
+        out = jax.vmap(one)(*part) if vmap_events else jax.lax.map(lambda x: one(*x), part)
+        runs.append(_pad_run(out, width, K))
+    if len(runs) == 1:
+        return runs[0]
+    return tuple(jnp.concatenate(blocks) for blocks in zip(*runs, strict=True))
+
+
+def _pad_run(out, width, K):
+    """One run's outputs (``_evaluate``) at its windows cut to ``width`` times, back to
+    ``K``: residual and Jacobian rows 0 for the cut padding, inserted after the data's rows
+    (before the re-stick row of ``slide_on``), and the force that of the window's last time
+    (which the padding repeats)."""
+    if width == K:
+        return out
+    r, Jg, Je, ok, F, T = out
+
+    def rows(x):
+        zeros = jnp.zeros((x.shape[0], K - width, *x.shape[2:]), x.dtype)
+        return jnp.concatenate([x[:, :width], zeros, x[:, width:]], axis=1)
+
+    F = jnp.concatenate([F, jnp.repeat(F[:, -1:], K - width, axis=1)], axis=1)
+    return rows(r), rows(Jg), rows(Je), ok, F, T
 
 
 # ---------------------------------------------------------------------- optimiser

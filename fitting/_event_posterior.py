@@ -190,7 +190,7 @@ class _EventTarget:
             a["start"],
         )
         free = problem.free
-        vmap_events = problem._vmap_events
+        groups = problem._runs(problem.tau)
         real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
         self.n_real = int(problem.mask.sum())
 
@@ -211,13 +211,10 @@ class _EventTarget:
                 free=free,
                 slide_on=True,
                 random_F0=rF0,
-                # The least-squares fit's rule (EventProblem: one recording's slips
-                # vmapped, several recordings' one after another on CPU), though the chains
-                # are vmapped too: with 2 chains a leapfrog step took 4.3-6.4 ms vmapped
-                # against 9.1-9.4 ms one by one on notebooks/05_posterior.ipynb's 4 slips of
-                # one recording, and 2166-2515 ms against 589-764 ms on the 16 slips of
-                # data/colas2019's 4 recordings (benchmarks/bench_event_map.py, two runs).
-                vmap_events=vmap_events,
+                # The least-squares fit's runs (EventProblem: on CPU one per recording,
+                # its slips vmapped, its windows cut to its longest), though the chains are
+                # vmapped too: see benchmarks/bench_event_map.py.
+                groups=groups,
             )
             return r, Jg, Je, ok
 

@@ -102,29 +102,41 @@ def test_bad_recordings_raise_clear_errors(recording):
         fitting.fit_events([dict(t=t, F=recording["F"], **RIG)], [[]])
 
 
-def test_events_one_after_another_equal_the_vmapped_events(recording, result):
-    """The event model solves slips of several recordings one after another on CPU
-    (``lax.map``) and vmaps them otherwise (one recording, as here; other backends; the
-    posterior's sampler): at the fitted θ the two give the same residuals, Jacobian blocks,
-    model force and slip durations up to rounding, and flag the same events (measured,
-    relative to each quantity's largest value: r 1.1e-13, J_shared 1.5e-13, J_event 2.0e-12,
-    F 5.5e-15, slip durations 6.5e-12; the adaptive solves' rounding differs)."""
-    tol = dict(r=1e-12, Jg=1e-12, Je=2e-11, F=5e-14, T=5e-11)
+def test_runs_by_recording_and_one_after_another_equal_one_vmapped_run(recording, result):
+    """On CPU the event model solves each recording's slips as one vmapped run, its windows
+    cut to the recording's longest, the runs one after another (``EventProblem._groups``);
+    a run can also solve its slips one after another (``lax.map``), and other backends
+    vmap every slip at once. The fixture's recording given as two recordings of 20 slips,
+    its windows padded 64 samples past the longest (so both runs are cut): at the fitted θ
+    all three give the same residuals, Jacobian blocks, model force and slip durations up
+    to rounding, 0 in the cut padding, and flag the same events (measured, relative to each
+    quantity's largest value: the runs vmapped within 7.9e-16 of one run; one after another
+    r 1.5e-13, J_shared 1.9e-13, J_event 1.7e-12, F 7.2e-15, slip durations 5.1e-15, the
+    adaptive solves' rounding differing)."""
+    tol_mapped = dict(r=1e-12, Jg=1e-12, Je=1e-11, F=5e-14, T=5e-14)
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
-    problem = fitting.EventProblem([rec], [recording["events"]])
+    ev = recording["events"]
+    halves = [ev[:20], ev[20:]]  # one dict per slip
+    longest = fitting.EventProblem([rec], [ev]).K
+    problem = fitting.EventProblem([rec, rec], halves, pad_to=longest + 64)
+    E, K = problem.n_events, problem.K
+    runs = problem._groups
+    assert [run[:2] for run in runs] == [(0, 20), (20, 40)] and all(w < K for *_, w in runs)
     with status_reported_checks():
         outs = [
-            problem._call(problem._args, result.theta, math.inf, problem.tau, vmap_events=v)
-            for v in (False, True)
+            problem._call(problem._args, result.theta, math.inf, problem.tau, **kw)
+            for kw in ({}, dict(vmap_events=False), dict(groups=((0, E, K),)))
         ]
-    one, vmapped = ([np.asarray(x) for x in out] for out in outs)
-    r, Jg, Je, ok, F, T = one
-    assert ok.all() and np.isfinite(T).all() and Je.shape == (problem.n_events, problem.K, 2)
-    for name, a, b in zip(("r", "Jg", "Je", "ok", "F", "T"), one, vmapped, strict=True):
-        if a.dtype == bool:
-            np.testing.assert_array_equal(a, b, err_msg=name)
-        else:
-            assert np.max(np.abs(a - b)) <= tol[name] * np.max(np.abs(a)), name
+    runs_vmapped, runs_mapped, one_run = ([np.asarray(x) for x in out] for out in outs)
+    r, Jg, Je, ok, F, T = one_run
+    assert ok.all() and np.isfinite(T).all() and Je.shape == (E, K, 2)
+    assert not np.any(r[~problem.mask]) and not np.any(Je[~problem.mask])
+    for other, tol in ((runs_vmapped, dict.fromkeys(tol_mapped, 5e-15)), (runs_mapped, tol_mapped)):
+        for name, a, b in zip(("r", "Jg", "Je", "ok", "F", "T"), other, one_run, strict=True):
+            if a.dtype == bool:
+                np.testing.assert_array_equal(a, b, err_msg=name)
+            else:
+                assert np.max(np.abs(a - b)) <= tol[name] * np.max(np.abs(b)), name
 
 
 def test_schur_step_equals_the_dense_solve():

@@ -194,15 +194,15 @@ def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_n
             assert np.abs(J_coarse - J_fine).max() < 3e-6 * np.abs(J_fine).max()
 
 
-def test_the_likelihood_of_several_recordings_slips_one_after_another_equals_vmapped(
-    synthetic,
-):
-    """Slips of several recordings go one after another in the sampler's likelihood as in
-    the fit (``lax.map`` on CPU; one recording's are vmapped): the fixture's recording given
-    as two recordings of 4 slips each, its blocks (residuals with the re-stick row, both
-    Jacobian blocks, flags) equal the vmapped ones up to rounding, at the start and at two
-    points 0.05 away in every coordinate (measured, relative to each block's largest value:
-    r 1.0e-13, J_shared 1.4e-13, J_event 6.1e-13; the adaptive solves' rounding differs)."""
+def test_the_likelihood_of_several_recordings_runs_equals_one_vmapped_run(synthetic):
+    """The sampler's likelihood solves the slips in the fit's runs (on CPU one vmapped run
+    per recording, its windows cut to the recording's longest): the fixture's recording
+    given as two recordings of 4 slips, its windows padded 32 samples past the longest (so
+    both runs are cut), its blocks (residuals with the re-stick row after the padding, both
+    Jacobian blocks, flags) equal those of one vmapped run of all 8 slips up to rounding,
+    at the start and at two points 0.05 away in every coordinate (measured, relative to
+    each block's largest value: r 4.6e-14, J_shared 1.3e-13, J_event 6.3e-13; the batches'
+    rounding differs)."""
     from fitting._event_posterior import (
         SAMPLER_ATOL,
         SAMPLER_RTOL,
@@ -212,23 +212,26 @@ def test_the_likelihood_of_several_recordings_slips_one_after_another_equals_vma
 
     rec = synthetic[0]
     one = dict(t=rec["t"], F=rec["F"], **SYN_RIG)
-    problem = fitting.EventProblem([one, one], [rec["events"][:4], rec["events"][4:]])
-    assert problem._vmap_events is None  # several recordings: _evaluate's CPU default
+    longest = fitting.EventProblem([one], [rec["events"]]).K
+    problem = fitting.EventProblem(
+        [one, one], [rec["events"][:4], rec["events"][4:]], pad_to=longest + 32
+    )
+    assert len(problem._groups) == 2 and all(w < problem.K for *_, w in problem._groups)
     prior = default_event_priors(problem)
-    mapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
-    problem._vmap_events = True
-    vmapped = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    runs = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    problem._groups = None  # one run of every slip at full width, as on other backends
+    one_run = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
     rng = np.random.default_rng(1)
     worst = np.zeros(3)
     for step in (0.0, 0.05, 0.05):
         theta = jnp.asarray(problem.theta0 + step * rng.standard_normal(problem.theta0.size))
-        a = [np.asarray(x) for x in mapped.blocks(theta)]
-        b = [np.asarray(x) for x in vmapped.blocks(theta)]
+        a = [np.asarray(x) for x in runs.blocks(theta)]
+        b = [np.asarray(x) for x in one_run.blocks(theta)]
         np.testing.assert_array_equal(a[3], b[3])
         assert a[3].all()
         for i in range(3):
             worst[i] = max(worst[i], np.abs(a[i] - b[i]).max() / np.abs(b[i]).max())
-    assert np.all(worst <= [1e-12, 1e-12, 5e-12]), worst
+    assert np.all(worst <= [4e-13, 1e-12, 5e-12]), worst
 
 
 def test_summary_has_the_documented_keys(synthetic):
