@@ -311,12 +311,20 @@ class EventProblem:
 
     # ------------------------------------------------------------------ model (JAX)
     def _build(self):
-        # One recording's slips (one rig) take much the same steps, and there one batch is
-        # the faster: 40 catalogued slips of one synthetic recording were fitted in 9.4-9.8 s
-        # vmapped against 12.3-13.7 s one by one. Across recordings the lockstep costs more
-        # than the batch saves, and every window would be padded to the longest of all: on
-        # CPU each recording is one run (_evaluate), the runs one after another
-        # (benchmarks/bench_event_map.py). The posterior's likelihood takes the same runs.
+        # How the slips are laid out (_evaluate; benchmarks/bench_event_map.py). One
+        # recording's slips (one rig) take much the same steps, and there one vmapped batch
+        # is the faster: 40 catalogued slips of one synthetic recording were fitted in
+        # 9.4-9.8 s vmapped against 12.3-13.7 s one by one. Across recordings the lockstep
+        # costs more than the batch saves, and every window is padded to the longest of
+        # all. The least-squares fit (tens of evaluations) then solves every slip one after
+        # another on CPU: one vmapped run per recording evaluates faster (51 against 77 ms
+        # on the 16 slips of data/colas2019) but compiles a copy of the model per run, and
+        # the fit took 34.7 against 15.1 s. The posterior's likelihood (thousands of
+        # evaluations) takes the runs (``_groups``): there a leapfrog step took 283 against
+        # 392 ms, for 16 s more of compilation.
+        self._fit_vmapped = np.unique(self.event_recording).size == 1 or (
+            jax.default_backend() != "cpu"
+        )
         self._groups = self._runs_by_recording()
         self._args = dict(
             tau_mask=jnp.asarray(self.mask),
@@ -342,8 +350,9 @@ class EventProblem:
         return tuple(np.asarray(x) for x in out)
 
     def _runs_by_recording(self):
-        """``_evaluate``'s runs of events: on CPU one per recording, (first event, end,
-        longest window of the recording's events); elsewhere one of all events (None)."""
+        """The posterior's runs of events (``_evaluate``'s ``groups``): on CPU one per
+        recording, (first event, end, longest window of the recording's events); elsewhere
+        one of all events (None)."""
         if jax.default_backend() != "cpu":
             return None
         rec = self.event_recording
@@ -361,7 +370,11 @@ class EventProblem:
             return self._groups
         return tuple((lo, hi, tau.shape[1]) for lo, hi, _ in self._groups)
 
-    def _call(self, a, theta, scale, tau, vmap_events=True, groups=None):
+    def _call(self, a, theta, scale, tau, vmap_events=None, groups=None):
+        """``_evaluate`` of the fit at ``tau``; by default in the fit's layout (one run of
+        every slip at full width, vmapped or one after another: ``_build``)."""
+        if vmap_events is None:
+            vmap_events = self._fit_vmapped
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
@@ -375,7 +388,7 @@ class EventProblem:
             free=self.free,
             random_F0=self.random_F0,
             vmap_events=vmap_events,
-            groups=self._runs(tau) if groups is None else groups,
+            groups=groups,
         )
 
     def residuals(self, theta, scale=math.inf):
@@ -459,8 +472,9 @@ def _evaluate(
     lockstep (every while loop takes the steps of its slowest event, and each step carries
     every event's state), which pays within one recording, whose slips are alike, and
     costs more than batching saves across recordings, each of whose windows were padded to
-    the longest of all: ``EventProblem`` makes one run per recording on CPU (see there).
-    All give the same values up to rounding (tests/test_event_fit.py)."""
+    the longest of all: ``EventProblem`` chooses the layouts of the fit and of the
+    posterior (see there). All give the same values up to rounding
+    (tests/test_event_fit.py)."""
     nf = len(free)
     opts = SolverOptions(rtol=rtol, atol=atol, adjoint=diffrax.ForwardMode())
 

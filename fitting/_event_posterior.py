@@ -211,9 +211,9 @@ class _EventTarget:
                 free=free,
                 slide_on=True,
                 random_F0=rF0,
-                # The least-squares fit's runs (EventProblem: on CPU one per recording,
-                # its slips vmapped, its windows cut to its longest), though the chains are
-                # vmapped too: see benchmarks/bench_event_map.py.
+                # The posterior's runs (EventProblem._groups: on CPU one per recording,
+                # its slips vmapped, its windows cut to its longest; see there), though
+                # the chains are vmapped too: benchmarks/bench_event_map.py.
                 groups=groups,
             )
             return r, Jg, Je, ok

@@ -103,16 +103,17 @@ def test_bad_recordings_raise_clear_errors(recording):
 
 
 def test_runs_by_recording_and_one_after_another_equal_one_vmapped_run(recording, result):
-    """On CPU the event model solves each recording's slips as one vmapped run, its windows
-    cut to the recording's longest, the runs one after another (``EventProblem._groups``);
-    a run can also solve its slips one after another (``lax.map``), and other backends
-    vmap every slip at once. The fixture's recording given as two recordings of 20 slips,
-    its windows padded 64 samples past the longest (so both runs are cut): at the fitted θ
-    all three give the same residuals, Jacobian blocks, model force and slip durations up
-    to rounding, 0 in the cut padding, and flag the same events (measured, relative to each
-    quantity's largest value: the runs vmapped within 7.9e-16 of one run; one after another
-    r 1.5e-13, J_shared 1.9e-13, J_event 1.7e-12, F 7.2e-15, slip durations 5.1e-15, the
-    adaptive solves' rounding differing)."""
+    """The event model lays its slips out three ways: every slip one after another
+    (``lax.map``; the fit's layout for several recordings on CPU), one vmapped run per
+    recording with its windows cut to the recording's longest, the runs one after another
+    (the posterior's layout on CPU, ``EventProblem._groups``), and one vmapped run of every
+    slip (one recording; other backends). The fixture's recording given as two recordings
+    of 20 slips, its windows padded 64 samples past the longest (so both runs are cut): at
+    the fitted θ all three give the same residuals, Jacobian blocks, model force and slip
+    durations up to rounding, 0 in the cut padding, and flag the same events (measured,
+    relative to each quantity's largest value: the runs within 7.9e-16 of one vmapped run;
+    one after another r 1.5e-13, J_shared 1.9e-13, J_event 1.7e-12, F 7.2e-15, slip
+    durations 5.1e-15, the adaptive solves' rounding differing)."""
     tol_mapped = dict(r=1e-12, Jg=1e-12, Je=1e-11, F=5e-14, T=5e-14)
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
     ev = recording["events"]
@@ -125,13 +126,18 @@ def test_runs_by_recording_and_one_after_another_equal_one_vmapped_run(recording
     with status_reported_checks():
         outs = [
             problem._call(problem._args, result.theta, math.inf, problem.tau, **kw)
-            for kw in ({}, dict(vmap_events=False), dict(groups=((0, E, K),)))
+            for kw in (
+                dict(groups=runs, vmap_events=True),
+                {},
+                dict(groups=((0, E, K),), vmap_events=True),
+            )
         ]
-    runs_vmapped, runs_mapped, one_run = ([np.asarray(x) for x in out] for out in outs)
+    runs_vmapped, one_by_one, one_run = ([np.asarray(x) for x in out] for out in outs)
+    assert not problem._fit_vmapped  # {}: the fit's layout, one after another
     r, Jg, Je, ok, F, T = one_run
     assert ok.all() and np.isfinite(T).all() and Je.shape == (E, K, 2)
     assert not np.any(r[~problem.mask]) and not np.any(Je[~problem.mask])
-    for other, tol in ((runs_vmapped, dict.fromkeys(tol_mapped, 5e-15)), (runs_mapped, tol_mapped)):
+    for other, tol in ((runs_vmapped, dict.fromkeys(tol_mapped, 5e-15)), (one_by_one, tol_mapped)):
         for name, a, b in zip(("r", "Jg", "Je", "ok", "F", "T"), other, one_run, strict=True):
             if a.dtype == bool:
                 np.testing.assert_array_equal(a, b, err_msg=name)
