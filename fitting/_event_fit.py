@@ -317,11 +317,11 @@ class EventProblem:
         # 9.4-9.8 s vmapped against 12.3-13.7 s one by one. Across recordings the lockstep
         # costs more than the batch saves, and every window is padded to the longest of
         # all. The least-squares fit (tens of evaluations) then solves every slip one after
-        # another on CPU: one vmapped run per recording evaluates faster (51 against 77 ms
-        # on the 16 slips of data/colas2019) but compiles a copy of the model per run, and
-        # the fit took 34.7 against 15.1 s. The posterior's likelihood (thousands of
-        # evaluations) takes the runs (``_groups``): there a leapfrog step took 283 against
-        # 392 ms, for 16 s more of compilation.
+        # another on CPU: one vmapped run per recording evaluates faster (32-51 against
+        # 77-78 ms on the 16 slips of data/colas2019) but compiles a copy of the model per
+        # run, and the fit took 27-35 against 13-15 s. The posterior's likelihood
+        # (thousands of evaluations) takes the runs (``_groups``): there a leapfrog step
+        # took 176-283 against 392-416 ms, its first compilation 26-33 against 10-17 s.
         self._fit_vmapped = np.unique(self.event_recording).size == 1 or (
             jax.default_backend() != "cpu"
         )

@@ -319,13 +319,13 @@ def random_threshold_slips(
 #: From this many times τ on, a slip's force is read from the solve's dense output instead
 #: of being saved at each τ as the solver passes it (``diffrax.SaveAt(ts=τ)``). Saved at
 #: each τ, a vmapped batch of slips writes its output one time after another in a loop
-#: within the solver's loop, whose cost grows faster than the number of times: for 4 slips
-#: × 2 chains × 7 forward-mode tangents (the event posterior's likelihood of
-#: notebooks/05_posterior.ipynb, its windows padded to K) 5.7, 6.7, 8.6, 12.4 and 22.3 ms
-#: at K = 256, 512, 640, 768 and 1024, against 7.4, 8.0, 9.2, 8.6 and 10.8 ms from the dense
-#: output, whose buffer of ``max_steps`` steps is costlier for a few times; and 77 against
-#: 24 ms for the 4 slips of data/colas2019's k2254_V42 (K = 2240). Both read the same
-#: interpolant of the same steps: the values are the same (bit for bit in these cases).
+#: within the solver's loop, whose cost grows faster than the number of times; the dense
+#: output's buffer of ``max_steps`` steps costs more for a few times. One call of the event
+#: posterior's likelihood (4 slips × 2 chains, forward-mode tangents;
+#: ``benchmarks/bench_event_map.py``, item 0): the 4 slips of k168_V1100 padded to K = 256
+#: took 6.3 ms saved against 10.2 ms dense, 10.4 against 8.4 at K = 512, 18.2 against 10.6
+#: at K = 768; the 4 slips of k2254_V42 (K = 2240) 57.6 against 25.5 ms. Both read the
+#: same interpolant of the same steps: the values are the same (bit for bit in these cases).
 DENSE_FROM = 700
 
 
