@@ -350,9 +350,9 @@ class EventProblem:
         return tuple(np.asarray(x) for x in out)
 
     def _runs_by_recording(self):
-        """The posterior's runs of events (``_evaluate``'s ``groups``): on CPU one per
-        recording, (first event, end, longest window of the recording's events); elsewhere
-        one of all events (None)."""
+        """The posterior's runs of events (``_evaluate``'s ``groups``, at the data's times):
+        on CPU one per recording, (first event, end, longest window of the recording's
+        events); elsewhere one of all events (None)."""
         if jax.default_backend() != "cpu":
             return None
         rec = self.event_recording
@@ -362,13 +362,6 @@ class EventProblem:
             (int(lo), int(hi), int(self.mask[lo:hi].sum(axis=1).max()))
             for lo, hi in zip(starts, ends, strict=True)
         )
-
-    def _runs(self, tau):
-        """The runs for model times ``tau`` (E, K'): the data's windows are cut to each
-        recording's longest, other times (plots) are kept whole."""
-        if self._groups is None or tau is self.tau:
-            return self._groups
-        return tuple((lo, hi, tau.shape[1]) for lo, hi, _ in self._groups)
 
     def _call(self, a, theta, scale, tau, vmap_events=None, groups=None):
         """``_evaluate`` of the fit at ``tau``; by default in the fit's layout (one run of

@@ -190,7 +190,7 @@ class _EventTarget:
             a["start"],
         )
         free = problem.free
-        groups = problem._runs(problem.tau)
+        groups = problem._groups  # at the data's times, as here
         real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
         self.n_real = int(problem.mask.sum())
 
