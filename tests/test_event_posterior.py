@@ -195,8 +195,9 @@ def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_n
 
 
 def test_the_likelihood_of_several_recordings_runs_equals_one_vmapped_run(synthetic):
-    """The sampler's likelihood solves the slips in the fit's runs (on CPU one vmapped run
-    per recording, its windows cut to the recording's longest): the fixture's recording
+    """The sampler's likelihood solves the slips in the posterior's runs (on CPU one vmapped
+    run per recording, its windows cut to the recording's longest; the least-squares fit
+    keeps one run): the fixture's recording
     given as two recordings of 4 slips, its windows padded 32 samples past the longest (so
     both runs are cut), its blocks (residuals with the re-stick row after the padding, both
     Jacobian blocks, flags) equal those of one vmapped run of all 8 slips up to rounding,
