@@ -6,13 +6,16 @@ Everything a fit needs is one JAX function of one flat vector θ (``FitProblem.r
 
 The residuals themselves are defined by the residual families of ``fitting._residuals``
 (one per curve family; docs/fitting.md); ``FitProblem`` groups the curves by family through
-the registry ``FAMILY_OF_KIND`` and evaluates the model with two batched solver calls per
-residual evaluation, whatever the number of curves and families:
+the registry ``FAMILY_OF_KIND`` and evaluates the model with two solver calls over a batch
+per residual evaluation, whatever the number of curves and families:
 
-1. ``jax.vmap`` of the cycle solver over every apparatus the families ask for (each point
-   of a ``period_vs_V``/``amplitude_vs_V`` curve, the apparatus of each time-resolved curve);
-2. ``jax.vmap`` of the trajectory solver over every family's trajectories, at the model
-   times each family computes from the cycles and its nuisances, padded to one length.
+1. the cycle solver over every apparatus the families ask for (each point of a
+   ``period_vs_V``/``amplitude_vs_V`` curve, the apparatus of each time-resolved curve);
+2. the trajectory solver over every family's trajectories, at the model times each family
+   computes from the cycles and its nuisances, padded to one length.
+
+On CPU each batch is solved one point after another (``jax.lax.map``), elsewhere vmapped
+(``FitProblem._one_after_another``).
 
 Residuals are weighted, r = (model − data)/σ; a point the model cannot produce (steady
 sliding where the data has a period, a failed solve) gets the finite residual ``PENALTY``
@@ -24,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import os
 from collections.abc import Mapping, Sequence
 
 import diffrax
@@ -33,6 +37,7 @@ import numpy as np
 
 import granfric as gf
 from granfric import _exported as gf_exported
+from granfric._checks import status_reported_checks
 from granfric._params import paper_params_dict
 
 from ._data import Dataset
@@ -268,13 +273,30 @@ class FitProblem:
         nuis_index = [jnp.asarray(ix) for ix in self._nuis_index]
         n_free = self.n_free
         xs = tuple(jnp.asarray(fam.xs, jnp.float64) for fam in families)
+        # On CPU the points of a batch are solved one after another: a vmapped batch runs
+        # every solver loop in lockstep (each takes the steps of its slowest point, carrying
+        # every point's state), and vmap's batching of the solvers' nested loops is most of
+        # the trace (benchmarks/bench_compile.py --batch; docs/architecture.md). Elsewhere
+        # (GPU), and with GRANFRIC_FIT_VMAP=1 (the benchmark's comparison), it is vmapped.
+        self._one_after_another = (
+            jax.default_backend() == "cpu" and os.environ.get("GRANFRIC_FIT_VMAP") != "1"
+        )
+
+        def each(fn, *batch):
+            if not self._one_after_another:
+                return jax.vmap(fn)(*batch)
+            # The solvers trace their runtime checks off (granfric._checks) inside their own
+            # calls; the derivatives of the loop around them (jacfwd's JVP and batching of
+            # the scan) are traced when the loop is bound, here, so off as well.
+            with status_reported_checks():
+                return jax.lax.map(lambda point: fn(*point), batch)
 
         def raw(theta, xs, nuis_start, nuis_unit):
             """Each family's block (its ``evaluate``) at θ, keyed by family name. With ``xs``
             other than the data x the residuals are meaningless and the model values are
             what is wanted (plots, grids)."""
             p = self.params_of(theta)
-            cycles = jax.vmap(lambda a: cycle_fn(p, a))(cycle_apps)
+            cycles = each(lambda a: cycle_fn(p, a), cycle_apps)
             cycles = jax.tree.map(lambda a: a[cycle_of_row], cycles)
             nuis = nuis_start + nuis_unit * jnp.concatenate([theta[n_free:], jnp.zeros(1)])
             cyc = [_rows(cycles, cycle_at[f], cycle_at[f + 1]) for f in range(len(families))]
@@ -286,7 +308,7 @@ class FitProblem:
             ]
             traj = None
             if times:
-                traj = jax.vmap(lambda a, ts: traj_fn(p, a, ts))(traj_apps, jnp.concatenate(times))
+                traj = each(lambda a, ts: traj_fn(p, a, ts), traj_apps, jnp.concatenate(times))
             return {
                 fam.name: fam.evaluate(
                     p,
@@ -352,6 +374,7 @@ class FitProblem:
                 else:
                     digest.update(f"{name}={value!r};".encode())
         settings = (self.g, self.free, sorted(self.start.items()), self.method, self.smoothing)
+        settings += (self._one_after_another,)
         digest.update(repr(settings).encode())
         return digest.hexdigest()
 

@@ -44,11 +44,13 @@ def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
         diff = abs(result.params[name] - reference.params[name])
         assert diff < AGREEMENT[optimizer] * reference.stderr[name], (name, diff)
     assert result.loss <= reference.loss * (1 + 1e-12)
-    if optimizer == "optimistix-lm":
-        # optimistix linearizes the residuals through the model's own forward Jacobian
-        # (FitProblem.residual_function_with_jacobian): 8 steps measured, 22 with JAX's
-        # linearization of the plain residual function
-        assert result.iterations <= 12, result.iterations
+    # No bound on optimistix's step count: near the minimum its trust region rejects steps
+    # until one lowers the loss by more than the model's rounding (about 2e-13 of it), so
+    # the count follows the rounding, not the method. Measured from this start and 7
+    # nearby ones: 6-32 steps, of which 6-7 accepted, whether optimistix linearizes through
+    # the model's own Jacobian (FitProblem.residual_function_with_jacobian) or the plain
+    # residual function (6-30 steps), and whether the model's points are vmapped or solved
+    # one after another.
 
 
 def test_multistart_keeps_the_best_start(setup):
