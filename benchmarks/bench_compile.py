@@ -1,5 +1,5 @@
 """Start-up cost of granfric's largest programs, with granfric's diffrax loop and with
-diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--emitters]).
+diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--emitters | --batch | --gc]).
 
 granfric traces its solves with diffrax's integration loop whose t1 − 100 ULP floor is
 computed in closed form instead of 100 chained ``nextafter``s (granfric/_diffeqsolve.py;
@@ -22,6 +22,14 @@ Programs:
 XLA's classic fusion emitters) with XLA's defaults (``GRANFRIC_XLA_DEFAULTS=1``), on the
 same programs in the same way. Both modes print the largest difference between the
 later-call results of all the runs, over the largest value (0: bit for bit).
+
+``--batch`` compares instead the fit model's layout: the points of each batch (cycles,
+trajectories) solved one after another in a ``lax.map``, as ``fitting.FitProblem`` does on
+CPU, against one vmapped batch (``GRANFRIC_FIT_VMAP=1``), on the ``fit model`` program.
+
+``--gc`` compares instead, on every program, Python's garbage-collector thresholds of the
+command line and the test suite (``granfric._compile.TRACING_GC_THRESHOLDS``) with
+Python's defaults.
 
 ``--gradient-cache`` measures instead what the persistent cache gives an eager
 ``jax.grad`` of the period (as a notebook calls it): the first call in a process with an
@@ -93,10 +101,13 @@ def again(i):
 }
 
 _RUNNER = """
-import json, sys, time
+import gc, json, os, sys, time
 from pathlib import Path
 import jax
 jax.config.update("jax_enable_x64", True)
+if os.environ.get("BENCH_GC") == "1" and os.environ.get("BENCH_DEFAULT_GC") != "1":
+    from granfric._compile import TRACING_GC_THRESHOLDS
+    gc.set_threshold(*TRACING_GC_THRESHOLDS)
 ROOT = Path(sys.argv[1])
 {body}
 later, outputs = [], []
@@ -111,13 +122,24 @@ print(json.dumps({{"first": first, "later": sorted(later)[2]}}))
 """
 
 
-def run(program: str, other: bool, emitters: bool = False) -> dict:
-    """One fresh process: ``other`` selects diffrax's own loop, or with ``emitters`` XLA's
-    default compile options."""
+_OTHER = {
+    "loop": ("GRANFRIC_DIFFRAX_OWN_LOOP", "diffrax's loop", "with diffrax's own loop"),
+    "emitters": ("GRANFRIC_XLA_DEFAULTS", "XLA's defaults", "with XLA's defaults"),
+    "batch": ("GRANFRIC_FIT_VMAP", "one vmapped batch", "vmapped"),
+    "gc": ("BENCH_DEFAULT_GC", "Python's GC defaults", "with Python's GC defaults"),
+}
+
+
+def run(program: str, other: bool, mode: str = "loop") -> dict:
+    """One fresh process: ``other`` selects the comparison of ``mode`` (``_OTHER``:
+    diffrax's own loop, XLA's default compile options, or the fit model vmapped)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
     env["GRANFRIC_NO_CACHE"] = "1"
+    env.pop("BENCH_DEFAULT_GC", None)
+    if mode == "gc":
+        env["BENCH_GC"] = "1"
     if other:
-        env["GRANFRIC_XLA_DEFAULTS" if emitters else "GRANFRIC_DIFFRAX_OWN_LOOP"] = "1"
+        env[_OTHER[mode][0]] = "1"
     code = _RUNNER.format(body=_PROGRAMS[program])
     with tempfile.TemporaryDirectory() as tmp:
         values = Path(tmp) / "values.npy"
@@ -198,6 +220,16 @@ def main(argv=None):
         help="compare granfric's XLA:CPU compile options with XLA's defaults instead",
     )
     parser.add_argument(
+        "--batch",
+        action="store_true",
+        help="compare the fit model solved one point after another with one vmapped batch",
+    )
+    parser.add_argument(
+        "--gc",
+        action="store_true",
+        help="compare the command line's garbage-collector thresholds with Python's defaults",
+    )
+    parser.add_argument(
         "--gradient-cache",
         action="store_true",
         help="time an eager jax.grad with an empty and with a filled cache instead",
@@ -207,13 +239,15 @@ def main(argv=None):
     if args.gradient_cache:
         gradient_cache(args.repeats)
         return
-    other_name = "XLA's defaults" if args.emitters else "diffrax's loop"
+    mode = "emitters" if args.emitters else "batch" if args.batch else "gc" if args.gc else "loop"
+    _, other_name, other_col = _OTHER[mode]
+    programs = ["fit model"] if args.batch else [args.only] if args.only else list(_PROGRAMS)
     rows = []
-    for program in [args.only] if args.only else list(_PROGRAMS):
+    for program in programs:
         runs = {False: [], True: []}
         for _ in range(args.repeats):
             for other in (False, True):
-                runs[other].append(run(program, other, args.emitters))
+                runs[other].append(run(program, other, mode))
         diff = _largest_difference(runs[False] + runs[True])
         ours = np.median([r["first"] for r in runs[False]])
         theirs = np.median([r["first"] for r in runs[True]])
@@ -229,7 +263,6 @@ def main(argv=None):
         )
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     print()
-    other_col = "with XLA's defaults" if args.emitters else "with diffrax's own loop"
     print(
         f"| program | first call (trace + compile + run) | {other_col} | ratio "
         f"| later call | {other_col} | largest difference |"

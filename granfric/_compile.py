@@ -20,7 +20,9 @@ initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
 import os
 
 import equinox as eqx
@@ -95,3 +97,24 @@ def filter_jit(fun=None, **kwargs):
     if fun is None:
         return functools.partial(filter_jit, **kwargs)
     return _LazyJit(fun, lambda options: eqx.filter_jit(fun, compiler_options=options, **kwargs))
+
+
+#: Python's garbage-collector thresholds while the command line runs (``tracing_gc``), and
+#: in the test suite. Tracing a solver builds millions of short-lived objects, and with
+#: Python's defaults (700, 10, 10) the collector's passes over the growing heap took 15-20 %
+#: of a trace: ``python benchmarks/bench_compile.py --gc`` (docs/architecture.md).
+TRACING_GC_THRESHOLDS = (100_000, 50, 100)
+
+
+@contextlib.contextmanager
+def tracing_gc():
+    """Collect garbage less often (``TRACING_GC_THRESHOLDS``) inside the block, then restore
+    the thresholds found. Only the frequency of collection changes: every unreachable
+    object is still freed, at a later pass. Not thread-safe (the thresholds are global);
+    granfric's functions do not use it, its command line does."""
+    previous = gc.get_threshold()
+    gc.set_threshold(*TRACING_GC_THRESHOLDS)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*previous)

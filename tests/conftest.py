@@ -11,6 +11,7 @@ loaded by the others.
 """
 
 import atexit
+import gc
 import os
 import shutil
 import tempfile
@@ -25,5 +26,9 @@ if not os.environ.get("GRANFRIC_CACHE_DIR"):
     atexit.register(shutil.rmtree, _session_cache, ignore_errors=True)
 
 import granfric  # noqa: E402
+from granfric._compile import TRACING_GC_THRESHOLDS  # noqa: E402
 
 granfric.enable_compilation_cache()
+# The collector runs as under the command line (granfric._compile.tracing_gc): most of the
+# suite is tracing, and the default thresholds spent 15-20 % of a trace collecting.
+gc.set_threshold(*TRACING_GC_THRESHOLDS)

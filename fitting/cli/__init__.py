@@ -98,7 +98,10 @@ def main(argv=None) -> int:
             import granfric
 
             granfric.enable_compilation_cache()  # GRANFRIC_CACHE_DIR; GRANFRIC_NO_CACHE=1: off
-        return int(args.run(args) or 0)
+        from granfric._compile import tracing_gc
+
+        with tracing_gc():  # fewer collector passes while tracing (granfric._compile)
+            return int(args.run(args) or 0)
     except UsageError as exc:
         print(str(exc).splitlines()[0], file=sys.stderr)
         return 2
