@@ -1,11 +1,14 @@
 """granfric's XLA compile options (granfric/_compile.py): which options, and that they
 change no result."""
 
+import gc
+
 import jax
 import numpy as np
+import pytest
 
 import granfric as gf
-from granfric._compile import CPU_OPTIONS, compiler_options
+from granfric._compile import CPU_OPTIONS, TRACING_GC_THRESHOLDS, compiler_options, tracing_gc
 
 
 def test_cpu_programs_get_the_options_unless_told_not_to(monkeypatch):
@@ -33,3 +36,30 @@ def test_the_options_change_no_result_and_a_staged_call_compiles_without_them():
         # measured: up to 9 ulp (1.8e-15 relative, the amplitude)
         assert abs(z - x) <= 1e-14 * abs(x), (name, x, z)
     assert int(own.status) == int(defaults.status) == int(staged.status) == 0
+
+
+def test_tracing_gc_sets_its_thresholds_and_restores_the_callers_even_on_error():
+    before = gc.get_threshold()
+    try:
+        gc.set_threshold(700, 10, 10)
+        with tracing_gc():
+            assert gc.get_threshold() == TRACING_GC_THRESHOLDS
+        assert gc.get_threshold() == (700, 10, 10)
+        with pytest.raises(RuntimeError, match="inside"), tracing_gc():
+            raise RuntimeError("inside")
+        assert gc.get_threshold() == (700, 10, 10)
+    finally:
+        gc.set_threshold(*before)
+
+
+def test_the_command_line_leaves_the_gc_thresholds_as_it_found_them(capsys):
+    from fitting.cli import main
+
+    before = gc.get_threshold()
+    try:
+        gc.set_threshold(700, 10, 10)
+        assert main(["simulate", "--k", "0", "--M", "1", "--V", "1"]) == 2
+        assert gc.get_threshold() == (700, 10, 10)
+    finally:
+        gc.set_threshold(*before)
+    assert "k" in capsys.readouterr().err
