@@ -49,8 +49,8 @@ def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
     # the count follows the rounding, not the method. Measured from this start and 7
     # nearby ones: 6-32 steps, of which 6-7 accepted, whether optimistix linearizes through
     # the model's own Jacobian (FitProblem.residual_function_with_jacobian) or the plain
-    # residual function (6-30 steps), and whether the model's points are vmapped or solved
-    # one after another.
+    # residual function (4 of those starts: 6-30 steps, 6 accepted), and whether the
+    # model's points are vmapped or solved one after another.
 
 
 def test_multistart_keeps_the_best_start(setup):
