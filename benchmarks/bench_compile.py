@@ -105,7 +105,7 @@ import gc, json, os, sys, time
 from pathlib import Path
 import jax
 jax.config.update("jax_enable_x64", True)
-if os.environ.get("BENCH_GC") == "1" and os.environ.get("BENCH_DEFAULT_GC") != "1":
+if os.environ.get("BENCH_TRACING_GC") == "1":
     from granfric._compile import TRACING_GC_THRESHOLDS
     gc.set_threshold(*TRACING_GC_THRESHOLDS)
 ROOT = Path(sys.argv[1])
@@ -126,19 +126,23 @@ _OTHER = {
     "loop": ("GRANFRIC_DIFFRAX_OWN_LOOP", "diffrax's loop", "with diffrax's own loop"),
     "emitters": ("GRANFRIC_XLA_DEFAULTS", "XLA's defaults", "with XLA's defaults"),
     "batch": ("GRANFRIC_FIT_VMAP", "one vmapped batch", "vmapped"),
-    "gc": ("BENCH_DEFAULT_GC", "Python's GC defaults", "with Python's GC defaults"),
+    "gc": (None, "Python's GC defaults", "with Python's GC defaults"),
 }
 
 
 def run(program: str, other: bool, mode: str = "loop") -> dict:
     """One fresh process: ``other`` selects the comparison of ``mode`` (``_OTHER``:
-    diffrax's own loop, XLA's default compile options, or the fit model vmapped)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+    diffrax's own loop, XLA's default compile options, the fit model vmapped, or Python's
+    garbage-collector defaults where granfric's run gets ``TRACING_GC_THRESHOLDS``)."""
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith("GRANFRIC_") and k != "BENCH_TRACING_GC"
+    }
     env["GRANFRIC_NO_CACHE"] = "1"
-    env.pop("BENCH_DEFAULT_GC", None)
-    if mode == "gc":
-        env["BENCH_GC"] = "1"
-    if other:
+    if mode == "gc" and not other:
+        env["BENCH_TRACING_GC"] = "1"
+    elif other and _OTHER[mode][0]:
         env[_OTHER[mode][0]] = "1"
     code = _RUNNER.format(body=_PROGRAMS[program])
     with tempfile.TemporaryDirectory() as tmp:

@@ -58,7 +58,7 @@ import numpy as np
 
 import granfric as gf
 from granfric import _compile as gf_compile
-from granfric._checks import status_reported_checks
+from granfric._checks import each_point, status_reported_checks
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
 
@@ -514,7 +514,7 @@ def _evaluate(
     for lo, hi, width in groups or ((0, e.shape[0], K),):
         part = [x[lo:hi] for x in xs]
         part[6:9] = [x[:, :width] for x in part[6:9]]  # tau, y, mask
-        out = jax.vmap(one)(*part) if vmap_events else jax.lax.map(lambda x: one(*x), part)
+        out = each_point(one, *part, vmapped=vmap_events)
         runs.append(_pad_run(out, width, K))
     if len(runs) == 1:
         return runs[0]

@@ -37,7 +37,7 @@ import numpy as np
 
 import granfric as gf
 from granfric import _exported as gf_exported
-from granfric._checks import status_reported_checks
+from granfric._checks import each_point
 from granfric._params import paper_params_dict
 
 from ._data import Dataset
@@ -281,22 +281,14 @@ class FitProblem:
         self._one_after_another = (
             jax.default_backend() == "cpu" and os.environ.get("GRANFRIC_FIT_VMAP") != "1"
         )
-
-        def each(fn, *batch):
-            if not self._one_after_another:
-                return jax.vmap(fn)(*batch)
-            # The solvers trace their runtime checks off (granfric._checks) inside their own
-            # calls; the derivatives of the loop around them (jacfwd's JVP and batching of
-            # the scan) are traced when the loop is bound, here, so off as well.
-            with status_reported_checks():
-                return jax.lax.map(lambda point: fn(*point), batch)
+        vmapped = not self._one_after_another
 
         def raw(theta, xs, nuis_start, nuis_unit):
             """Each family's block (its ``evaluate``) at θ, keyed by family name. With ``xs``
             other than the data x the residuals are meaningless and the model values are
             what is wanted (plots, grids)."""
             p = self.params_of(theta)
-            cycles = each(lambda a: cycle_fn(p, a), cycle_apps)
+            cycles = each_point(lambda a: cycle_fn(p, a), cycle_apps, vmapped=vmapped)
             cycles = jax.tree.map(lambda a: a[cycle_of_row], cycles)
             nuis = nuis_start + nuis_unit * jnp.concatenate([theta[n_free:], jnp.zeros(1)])
             cyc = [_rows(cycles, cycle_at[f], cycle_at[f + 1]) for f in range(len(families))]
@@ -308,7 +300,12 @@ class FitProblem:
             ]
             traj = None
             if times:
-                traj = each(lambda a, ts: traj_fn(p, a, ts), traj_apps, jnp.concatenate(times))
+                traj = each_point(
+                    lambda a, ts: traj_fn(p, a, ts),
+                    traj_apps,
+                    jnp.concatenate(times),
+                    vmapped=vmapped,
+                )
             return {
                 fam.name: fam.evaluate(
                     p,
@@ -374,7 +371,7 @@ class FitProblem:
                 else:
                     digest.update(f"{name}={value!r};".encode())
         settings = (self.g, self.free, sorted(self.start.items()), self.method, self.smoothing)
-        settings += (self._one_after_another,)
+        settings += (self._one_after_another,)  # the layout changes the program
         digest.update(repr(settings).encode())
         return digest.hexdigest()
 

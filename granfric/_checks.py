@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 
 import equinox._errors as _eqx_errors
+import jax
 
 
 @contextlib.contextmanager
@@ -49,3 +50,17 @@ def status_reported_checks():
         yield
     finally:
         _eqx_errors.EQX_ON_ERROR = previous
+
+
+def each_point(fn, *batch, vmapped: bool):
+    """``fn`` over the leading axis of ``batch``: one vmapped call (``vmapped``) or one point
+    after another (``jax.lax.map``), traced inside :func:`status_reported_checks`.
+
+    The solvers trace their checks off inside their own calls, but the derivatives and
+    batching of a loop around them (a caller's ``jax.jacfwd`` of a ``lax.map``: the scan's
+    JVP and batching rules) are traced when the loop is bound, here; outside the block
+    they carried lineax's check as a host callback (see the module docstring)."""
+    with status_reported_checks():
+        if vmapped:
+            return jax.vmap(fn)(*batch)
+        return jax.lax.map(lambda point: fn(*point), batch)

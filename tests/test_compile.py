@@ -62,4 +62,4 @@ def test_the_command_line_leaves_the_gc_thresholds_as_it_found_them(capsys):
         assert gc.get_threshold() == (700, 10, 10)
     finally:
         gc.set_threshold(*before)
-    assert "k" in capsys.readouterr().err
+    assert "Apparatus.k = 0.0 N/m is invalid" in capsys.readouterr().err
