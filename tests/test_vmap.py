@@ -11,6 +11,11 @@ import granfric as gf
 
 P = gf.FrictionParams.paper()
 
+#: The three tests that share a batch of cycles and its compiled reverse-mode gradient run on
+#: one xdist worker (--dist loadgroup): on two they compiled the gradient side by side, each
+#: before the other had stored it in the session's cache (11 s of compilation each).
+SHARED_BATCH = pytest.mark.xdist_group("test_vmap_shared_batch")
+
 
 def _cycle_at(k, V, alpha):
     params = gf.FrictionParams(alpha=alpha, b=0.392, F0=0.44, F1=0.22)
@@ -59,6 +64,7 @@ def test_jit_of_a_user_function():
     assert np.isclose(float(f(113.33e-6)), float(_cycle_at(134.7, 113.33e-6, 146.99).period))
 
 
+@SHARED_BATCH
 def test_invalid_point_in_a_batch_is_flagged_not_fatal():
     ks = jnp.array([134.7, -5.0, 1077.0, jnp.nan])
     batch = jax.vmap(lambda k: gf.stick_slip_cycle(P, gf.Apparatus(k=k, M=0.0109, V=113.33e-6)))(ks)
@@ -79,6 +85,7 @@ def _grad_of_masked_total_period(alpha, ks):
     return jnp.sum(jnp.where(c.status == 0, c.period, 0.0))
 
 
+@SHARED_BATCH
 def test_grad_through_vmap():
     """Reverse mode through a vmapped batch of cycles (the compiled gradient below, on two
     valid springs) equals central differences of the batch's total period. The differences
@@ -98,6 +105,7 @@ def test_grad_through_vmap():
     np.testing.assert_allclose(g, fd, rtol=1e-4)
 
 
+@SHARED_BATCH
 def test_reverse_mode_grad_through_a_batch_holding_an_invalid_point():
     """The invalid point contributes nothing, not a crash or a NaN: the gradient equals the
     valid point's own (the same compiled function on a batch of two valid copies, halved)."""
