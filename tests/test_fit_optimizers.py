@@ -53,6 +53,28 @@ def test_optimizer_reaches_the_lm_minimum(setup, optimizer):
     # model's points are vmapped or solved one after another.
 
 
+def test_the_model_jacobian_equals_central_differences_of_its_residuals(setup):
+    """The fit model's forward-mode Jacobian (``FitProblem.value_and_jacobian``: the J of
+    Levenberg-Marquardt, and of ``residual_function_with_jacobian``'s JVP rule, which the
+    optimistix-lm case above uses) equals central differences of the residuals at the fitted
+    θ, column by column. The step is small because the friction loop's two residual
+    components are the vector to the nearest point of the model loop, which jumps where the
+    nearest segment changes: at this θ some change within 1e-4 in log F0 or log α (a
+    difference across one is off by several times the column's size), none within 1e-5.
+    Measured at h = 1e-5: within 3.8e-7 of each column's largest entry."""
+    _, _, problem, reference = setup
+    theta = np.asarray(reference.theta)
+    _, J = problem.value_and_jacobian(theta)
+    h = 1e-5
+    for i in range(theta.size):
+        step = np.zeros_like(theta)
+        step[i] = h
+        up, down = (problem.value_and_jacobian(theta + s)[0] for s in (step, -step))
+        fd = (up - down) / (2 * h)
+        scale = np.abs(J[:, i]).max()
+        assert scale > 0 and np.abs(fd - J[:, i]).max() <= 3e-6 * scale, (i, scale)
+
+
 def test_multistart_keeps_the_best_start(setup):
     ds, free, problem, reference = setup
     # start 0 is the reference's own start, so one perturbed start more is the check
