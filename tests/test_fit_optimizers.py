@@ -59,7 +59,7 @@ def test_the_model_jacobian_equals_central_differences_of_its_residuals(setup):
     optimistix-lm case above uses) equals central differences of the residuals at the fitted
     θ, column by column. The step is small because the friction loop's two residual
     components are the vector to the nearest point of the model loop, which jumps where the
-    nearest segment changes: at this θ some change within 1e-4 in log F0 or log α (a
+    nearest segment changes: at this θ some change within 1e-4 in log F0 and in log α (a
     difference across one is off by several times the column's size), none within 1e-5.
     Measured at h = 1e-5: within 3.8e-7 of each column's largest entry."""
     _, _, problem, reference = setup
@@ -69,7 +69,7 @@ def test_the_model_jacobian_equals_central_differences_of_its_residuals(setup):
     for i in range(theta.size):
         step = np.zeros_like(theta)
         step[i] = h
-        up, down = (problem.value_and_jacobian(theta + s)[0] for s in (step, -step))
+        up, down = (problem.residuals(theta + s) for s in (step, -step))
         fd = (up - down) / (2 * h)
         scale = np.abs(J[:, i]).max()
         assert scale > 0 and np.abs(fd - J[:, i]).max() <= 3e-6 * scale, (i, scale)
