@@ -1,5 +1,6 @@
 """Start-up cost of granfric's largest programs, with granfric's diffrax loop and with
-diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--emitters | --batch | --gc]).
+diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--only PROGRAM]
+[--emitters | --batch | --gc | --gradient-cache]).
 
 granfric traces its solves with diffrax's integration loop whose t1 − 100 ULP floor is
 computed in closed form instead of 100 chained ``nextafter``s (granfric/_diffeqsolve.py;
@@ -218,27 +219,34 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="processes per configuration")
     parser.add_argument("--only", choices=sorted(_PROGRAMS), help="one program")
-    parser.add_argument(
+    # One comparison per run: the modes exclude each other (argparse says so and exits 2).
+    modes = parser.add_mutually_exclusive_group()
+    modes.add_argument(
         "--emitters",
         action="store_true",
         help="compare granfric's XLA:CPU compile options with XLA's defaults instead",
     )
-    parser.add_argument(
+    modes.add_argument(
         "--batch",
         action="store_true",
-        help="compare the fit model solved one point after another with one vmapped batch",
+        help="compare the fit model solved one point after another with one vmapped batch "
+        "(the fit model only)",
     )
-    parser.add_argument(
+    modes.add_argument(
         "--gc",
         action="store_true",
         help="compare the command line's garbage-collector thresholds with Python's defaults",
     )
-    parser.add_argument(
+    modes.add_argument(
         "--gradient-cache",
         action="store_true",
         help="time an eager jax.grad with an empty and with a filled cache instead",
     )
     args = parser.parse_args(argv)
+    if args.batch and args.only not in (None, "fit model"):
+        parser.error(f"--batch compares the fit model only, got --only {args.only!r}")
+    if args.gradient_cache and args.only is not None:
+        parser.error(f"--gradient-cache times the period's gradient only, got --only {args.only!r}")
     print(f"load average at start: {os.getloadavg()[0]:.2f}", flush=True)
     if args.gradient_cache:
         gradient_cache(args.repeats)
