@@ -322,9 +322,7 @@ class EventProblem:
         # run, and the fit took 27-35 against 13-15 s. The posterior's likelihood
         # (thousands of evaluations) takes the runs (``_groups``): there a leapfrog step
         # took 176-283 against 392-416 ms, its first compilation 26-33 against 10-17 s.
-        self._fit_vmapped = np.unique(self.event_recording).size == 1 or (
-            jax.default_backend() != "cpu"
-        )
+        self._fit_vmapped = np.unique(self.event_recording).size == 1 or not gf_compile.on_cpu()
         self._groups = self._runs_by_recording()
         self._args = dict(
             tau_mask=jnp.asarray(self.mask),
@@ -353,7 +351,7 @@ class EventProblem:
         """The posterior's runs of events (``_evaluate``'s ``groups``, at the data's times):
         on CPU one per recording, (first event, end, longest window of the recording's
         events); elsewhere one of all events (None)."""
-        if jax.default_backend() != "cpu":
+        if not gf_compile.on_cpu():
             return None
         rec = self.event_recording
         starts = np.flatnonzero(np.r_[True, rec[1:] != rec[:-1]])

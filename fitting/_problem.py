@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import granfric as gf
+from granfric import _compile as gf_compile
 from granfric import _exported as gf_exported
 from granfric._checks import each_point
 from granfric._params import paper_params_dict
@@ -278,9 +279,7 @@ class FitProblem:
         # every point's state), and vmap's batching of the solvers' nested loops is most of
         # the trace (benchmarks/bench_compile.py --batch; docs/architecture.md). Elsewhere
         # (GPU), and with GRANFRIC_FIT_VMAP=1 (the benchmark's comparison), it is vmapped.
-        self._one_after_another = (
-            jax.default_backend() == "cpu" and os.environ.get("GRANFRIC_FIT_VMAP") != "1"
-        )
+        self._one_after_another = gf_compile.on_cpu() and os.environ.get("GRANFRIC_FIT_VMAP") != "1"
         vmapped = not self._one_after_another
 
         def raw(theta, xs, nuis_start, nuis_unit):

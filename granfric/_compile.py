@@ -32,11 +32,18 @@ import jax
 CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
+def on_cpu() -> bool:
+    """Whether JAX's default backend is the CPU, the one test of the backend that granfric's
+    choices depend on: the compile options (``CPU_OPTIONS``) and how the fits and the
+    posterior lay out their solves (``fitting.FitProblem``, ``fitting.EventProblem``)."""
+    return jax.default_backend() == "cpu"
+
+
 @functools.cache
 def compiler_options() -> dict:
     """The options for granfric's programs here: ``CPU_OPTIONS`` on a CPU backend whose
     jaxlib knows them, else none (other backends, ``GRANFRIC_XLA_DEFAULTS=1``)."""
-    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1" or jax.default_backend() != "cpu":
+    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1" or not on_cpu():
         return {}
     try:
         jax.jit(lambda x: x + 1, compiler_options=CPU_OPTIONS).lower(1.0).compile()
