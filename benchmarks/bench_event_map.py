@@ -86,9 +86,7 @@ def dense_or_saved(recs, evs, pad_to=None):
     from granfric import _random_threshold
 
     problem = fitting.EventProblem(recs, evs, random_F0=True, pad_to=pad_to)
-    a = problem._args
-    data = (jnp.asarray(problem.tau), jnp.asarray(problem.y), a["tau_mask"], a["weight"],
-            a["app"], a["shift_max"], a["start"])  # fmt: skip
+    data = problem._data()
 
     def blocks(theta):
         return ORIGINAL(

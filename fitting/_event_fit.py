@@ -361,6 +361,22 @@ class EventProblem:
             for lo, hi in zip(starts, ends, strict=True)
         )
 
+    def _data(self, a=None, tau=None):
+        """``_evaluate``'s data arguments after θ and the Huber scale: (τ, y, τ mask,
+        weights, rig, onset-shift bounds, start), from ``a`` (default ``_args``) at ``tau``
+        (default: the data's times)."""
+        a = self._args if a is None else a
+        tau = self.tau if tau is None else tau
+        return (
+            jnp.asarray(tau),
+            jnp.asarray(self.y),
+            a["tau_mask"],
+            a["weight"],
+            a["app"],
+            a["shift_max"],
+            a["start"],
+        )
+
     def _call(self, a, theta, scale, tau, vmap_events=None, groups=None):
         """``_evaluate`` of the fit at ``tau``; by default in the fit's layout (one run of
         every slip at full width, vmapped or one after another: ``_build``)."""
@@ -369,13 +385,7 @@ class EventProblem:
         return _evaluate(
             jnp.asarray(theta),
             jnp.asarray(float(scale)),
-            jnp.asarray(tau),
-            jnp.asarray(self.y),
-            a["tau_mask"],
-            a["weight"],
-            a["app"],
-            a["shift_max"],
-            a["start"],
+            *self._data(a, tau),
             free=self.free,
             random_F0=self.random_F0,
             vmap_events=vmap_events,

@@ -179,16 +179,7 @@ class _EventTarget:
         self.nt = nf + P * E  # the event problem's θ
         self.n_hyper = 4 if rF0 else 2
         self.D = self.nt + self.n_hyper + 1
-        a = problem._args
-        args = (
-            jnp.asarray(problem.tau),
-            jnp.asarray(problem.y),
-            a["tau_mask"],
-            a["weight"],
-            a["app"],
-            a["shift_max"],
-            a["start"],
-        )
+        args = problem._data()
         free = problem.free
         groups = problem._groups  # at the data's times, as here
         real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
