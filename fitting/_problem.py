@@ -424,10 +424,14 @@ class FitProblem:
     def residual_function(self, huber_scale=None):
         """The weighted residual vector as a traceable JAX function θ -> r, for optimisers
         that compile their own loop (optimistix)."""
+        fn, inputs = self._residuals_traceable, self._traceable_inputs(huber_scale)
+        return lambda theta: fn(theta, *inputs)
+
+    def _traceable_inputs(self, huber_scale):
+        """(Huber scale, nuisance starts, nuisance units): the traceable functions'
+        inputs after θ."""
         scale = jnp.asarray(math.inf if huber_scale is None else float(huber_scale))
-        nuis_start, nuis_unit = self._nuis_start, self._nuis_unit
-        fn = self._residuals_traceable
-        return lambda theta: fn(theta, scale, nuis_start, nuis_unit)
+        return scale, self._nuis_start, self._nuis_unit
 
     def residual_function_with_jacobian(self, huber_scale=None):
         """:meth:`residual_function` whose derivative is the model's forward Jacobian:
@@ -438,13 +442,9 @@ class FitProblem:
         loop, primal and tangent, into the linear part, so the program carries the model
         twice and materialises the linear map with one more vmapped copy; with this rule it
         carries the model once, and the linear part is a matrix product."""
-        scale = jnp.asarray(math.inf if huber_scale is None else float(huber_scale))
-        nuis_start, nuis_unit = self._nuis_start, self._nuis_unit
-        residuals, model, xs = self._residuals_traceable, self._model_traceable, self._xs
-
-        @jax.custom_jvp
-        def residual(theta):
-            return residuals(theta, scale, nuis_start, nuis_unit)
+        scale, nuis_start, nuis_unit = self._traceable_inputs(huber_scale)
+        model, xs = self._model_traceable, self._xs
+        residual = jax.custom_jvp(self.residual_function(huber_scale))
 
         @residual.defjvp
         def residual_jvp(primals, tangents):
