@@ -35,12 +35,14 @@ def test_vmap_over_apparatus_matches_single_calls():
 
 
 def test_vmap_over_friction_parameters_and_pytree_inputs():
-    n = 3
+    """A FrictionParams pytree of two laws, every field batched (the signature of ``PAIR``
+    below, so its tests share this compiled program)."""
+    n = 2
     params = gf.FrictionParams(
-        alpha=jnp.array([80.0, 146.99, 300.0]),
+        alpha=jnp.array([80.0, 300.0]),
         b=jnp.full(n, 0.392),
         F0=jnp.full(n, 0.44),
-        F1=jnp.array([0.15, 0.22, 0.3]),
+        F1=jnp.array([0.15, 0.3]),
         n=jnp.full(n, 2.0),
     )
     apparatus = gf.Apparatus.paper_fig2()
@@ -49,7 +51,7 @@ def test_vmap_over_friction_parameters_and_pytree_inputs():
     single = gf.stick_slip_cycle(
         gf.FrictionParams(alpha=300.0, b=0.392, F0=0.44, F1=0.3), apparatus
     )
-    np.testing.assert_allclose(float(batch.period[2]), float(single.period), rtol=1e-12)
+    np.testing.assert_allclose(float(batch.period[1]), float(single.period), rtol=1e-12)
     # Each element is its own parameter set: against the independent reference (the exact
     # solver matches it to < 5e-10, tests/test_against_reference.py).
     for i in range(n):
@@ -117,7 +119,8 @@ def test_reverse_mode_grad_through_a_batch_holding_an_invalid_point():
 
 #: The paper's friction law as a batch of two, every field batched: the tests below that
 #: vmap a friction law over two points build theirs from it inside vmap, so they share one
-#: compiled program (the batched inputs of a jit inside vmap are part of its signature).
+#: compiled program with test_vmap_over_friction_parameters_and_pytree_inputs (the batched
+#: inputs of a jit inside vmap are part of its signature).
 PAIR = {name: jnp.full(2, getattr(P, name)) for name in ("alpha", "b", "F0", "F1", "n")}
 
 
