@@ -15,7 +15,8 @@ recordings:
    (``granfric._random_threshold.DENSE_FROM``): one evaluation of the event posterior's
    likelihood (2 chains vmapped, sampler tolerances) on the 4 slips of k168_V1100 with
    their windows padded to K = 256 ... 1024 samples, and on the 4 slips of k2254_V42
-   (windows of 1038-2240 samples): median of later calls, and the largest difference.
+   (windows of 1038-2240 samples): median of 9 later calls of each, the two programs'
+   calls alternating, and the largest difference.
 1. One evaluation of the event model (r and its Jacobian blocks, forward mode) on the 16
    slips of data/colas2019 (4 recordings, 4 slips each, as ``--max-events 4`` draws them), at
    the fit's start, in the three layouts: first call (trace, compile, run) and the median of
@@ -95,20 +96,25 @@ def dense_or_saved(recs, evs, pad_to=None):
         )[:4]  # fmt: skip
 
     theta = jnp.stack([jnp.asarray(problem.theta0), jnp.asarray(problem.theta0) + 1e-3])
-    got, times = [], []
+    got, compiled = [], []
     default = _random_threshold.DENSE_FROM
     for dense_from in (10**9, 0):  # never dense, always dense
         _random_threshold.DENSE_FROM = dense_from
         jax.clear_caches()  # the event model traced anew with the setting
-        f = jax.jit(jax.vmap(blocks))
+        # Compiled ahead of time: the executable outlives the next clear_caches.
+        f = jax.jit(jax.vmap(blocks)).lower(theta).compile()
         got.append([np.asarray(x, float) for x in f(theta)])
-        runs = []
-        for i in range(7):
+        compiled.append(f)
+    _random_threshold.DENSE_FROM = default
+    # The two programs' calls alternate, so a change of the machine's speed during the
+    # measurement moves both medians alike.
+    runs = ([], [])
+    for i in range(9):
+        for f, times in zip(compiled, runs, strict=True):
             t = time.perf_counter()
             jax.block_until_ready(f(theta + 1e-4 * (i + 1)))
-            runs.append(time.perf_counter() - t)
-        times.append(1e3 * float(np.median(runs)))
-    _random_threshold.DENSE_FROM = default
+            times.append(time.perf_counter() - t)
+    times = [1e3 * float(np.median(r)) for r in runs]
     diff = max(
         float(np.nanmax(np.abs(x - y)) / max(np.nanmax(np.abs(y)), 1e-300))
         for x, y in zip(*got, strict=True)
