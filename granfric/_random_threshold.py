@@ -322,10 +322,13 @@ def random_threshold_slips(
 #: within the solver's loop, whose cost grows faster than the number of times; the dense
 #: output's buffer of ``max_steps`` steps costs more for a few times. One call of the event
 #: posterior's likelihood (4 slips × 2 chains, forward-mode tangents;
-#: ``benchmarks/bench_event_map.py``, item 0): the 4 slips of k168_V1100 padded to K = 256
-#: took 6.3 ms saved against 10.2 ms dense, 10.4 against 8.4 at K = 512, 18.2 against 10.6
-#: at K = 768; the 4 slips of k2254_V42 (K = 2240) 57.6 against 25.5 ms. Both read the
-#: same interpolant of the same steps: the values are the same (bit for bit in these cases).
+#: ``benchmarks/bench_event_map.py``, item 0, the two programs' calls alternating; two
+#: runs): the 4 slips of k168_V1100 padded to K = 256 took 0.69-0.78 of the dense output's
+#: time when saved, 0.90-0.92 at K = 512, 0.85-0.99 at K = 768 and 1.36-1.70 at K = 1024;
+#: the 4 slips of k2254_V42 (K = 2240) 1.50-1.95 (68.1-96.8 ms against 35.0-64.5). The
+#: crossover lies between 768 and 1024 samples; no bundled recording has windows there.
+#: Both read the same interpolant of the same steps: the values are the same (bit for bit
+#: in these cases).
 DENSE_FROM = 700
 
 
