@@ -110,10 +110,10 @@ def dense_or_saved(recs, evs, pad_to=None):
     # measurement moves both medians alike.
     runs = ([], [])
     for i in range(9):
-        for f, times in zip(compiled, runs, strict=True):
+        for f, calls in zip(compiled, runs, strict=True):
             t = time.perf_counter()
             jax.block_until_ready(f(theta + 1e-4 * (i + 1)))
-            times.append(time.perf_counter() - t)
+            calls.append(time.perf_counter() - t)
     times = [1e3 * float(np.median(r)) for r in runs]
     diff = max(
         float(np.nanmax(np.abs(x - y)) / max(np.nanmax(np.abs(y)), 1e-300))
