@@ -20,7 +20,7 @@ from ._checks import status_reported_checks
 from ._compile import filter_jit
 from ._diffeqsolve import diffeqsolve
 from ._dimensionless import Dimensionless, to_dimensionless, velocity_scale
-from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, _acceleration, _slip_field
+from ._exact import SolverOptions, _acceleration, _safe_apparatus, _safe_params, _slip_field
 from ._params import Apparatus, FrictionParams, in_graph_valid
 
 
@@ -73,7 +73,7 @@ def _critical(params, k, M, g, rtol, atol, iterations):
     # Invalid points of a traced batch compute a safe stand-in (see granfric._exact._sanitise).
     params, apparatus = (
         jax.tree.map(lambda x, s: jnp.where(valid, x, s), tree, safe)
-        for tree, safe in ((params, _SAFE_PARAMS), (apparatus, _SAFE_APPARATUS))
+        for tree, safe in ((params, _safe_params()), (apparatus, _safe_apparatus()))
     )
     d = to_dimensionless(params, apparatus)  # its `a` is overwritten below
     # The bracketing iterations carry no derivative (see the Newton step below).

@@ -30,6 +30,8 @@ fluidization to saturate.
 
 from __future__ import annotations
 
+import functools
+
 import diffrax
 import equinox as eqx
 import equinox.internal as eqxi
@@ -75,9 +77,22 @@ SATURATION_EXPONENT = 36.0
 # Outcomes of the slip integration.
 _RUNNING, _RESTUCK, _STEADY, _UNDETERMINED, _FAILED = 0, 1, 2, 3, 4
 
+
 # Stand-ins for invalid points of a traced batch (the paper's Fig 2 setup, which re-sticks).
-_SAFE_PARAMS = FrictionParams.paper()
-_SAFE_APPARATUS = Apparatus.paper_fig2()
+# Made at first use, not at import: they are JAX arrays, and making one starts JAX's
+# backend, after which XLA_FLAGS no longer take effect (granfric.configure_xla_cpu). The
+# first use is usually inside a trace, where a new array would be that trace's tracer:
+# ensure_compile_time_eval makes them concrete, as they were made at import before.
+@functools.cache
+def _safe_params() -> FrictionParams:
+    with jax.ensure_compile_time_eval():
+        return FrictionParams.paper()
+
+
+@functools.cache
+def _safe_apparatus() -> Apparatus:
+    with jax.ensure_compile_time_eval():
+        return Apparatus.paper_fig2()
 
 
 def _acceleration(tau, s, v, d: Dimensionless):
@@ -474,8 +489,8 @@ def _sanitise(params: FrictionParams, apparatus: Apparatus):
     def pick(tree, safe):
         return jax.tree.map(lambda x, s: jnp.where(valid, x, s), tree, safe)
 
-    apparatus = pick(apparatus, _SAFE_APPARATUS)
-    return valid, to_dimensionless(pick(params, _SAFE_PARAMS), apparatus), apparatus
+    apparatus = pick(apparatus, _safe_apparatus())
+    return valid, to_dimensionless(pick(params, _safe_params()), apparatus), apparatus
 
 
 def stick_slip_cycle(

@@ -23,6 +23,8 @@ a case the flag ``restick_above_threshold`` marks).
 
 from __future__ import annotations
 
+import functools
+
 import diffrax
 import equinox as eqx
 import jax
@@ -41,10 +43,10 @@ from ._dimensionless import (
 from ._exact import (
     _FAILED,
     _RESTUCK,
-    _SAFE_APPARATUS,
-    _SAFE_PARAMS,
     _STEADY,
     SolverOptions,
+    _safe_apparatus,
+    _safe_params,
     _sanitise,
     _slip,
     _slip_field,
@@ -132,7 +134,11 @@ class SlipEvents(eqx.Module):
 
 
 #: Dimensionless stand-ins for an invalid event (the paper's Fig 2 case), as in _exact.
-_SAFE = to_dimensionless(_SAFE_PARAMS, _SAFE_APPARATUS)
+@functools.cache
+def _safe_dimensionless() -> Dimensionless:
+    """The stand-in for an invalid event (made at first use: ``_exact._safe_params``)."""
+    with jax.ensure_compile_time_eval():
+        return to_dimensionless(_safe_params(), _safe_apparatus())
 
 
 def _event_dimensionless(d: Dimensionless, F1_i) -> Dimensionless:
@@ -144,7 +150,7 @@ def _events(params, apparatus, F1_i, opts):
     valid_model, d, apparatus = _sanitise(params, apparatus)
     F1_i = jnp.asarray(F1_i, d.a.dtype)
     valid = valid_model & jnp.isfinite(F1_i) & (F1_i > 0)
-    F1_safe = jnp.where(valid, F1_i, _SAFE.F1)
+    F1_safe = jnp.where(valid, F1_i, _safe_dimensionless().F1)
 
     r = jax.vmap(lambda f1: _slip(_event_dimensionless(d, f1), opts))(F1_safe)
     outcome = r["outcome"]
@@ -375,8 +381,9 @@ def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False,
     valid, d, apparatus = _sanitise(params, apparatus)
     F1_i = F_onset - d.F0
     valid = valid & jnp.isfinite(F1_i) & (F1_i > 0)
-    d = _event_dimensionless(d, jnp.where(valid, F1_i, _SAFE.F1))
-    d = jax.tree.map(lambda x, safe: jnp.where(valid, x, safe), d, _SAFE)
+    safe_d = _safe_dimensionless()
+    d = _event_dimensionless(d, jnp.where(valid, F1_i, safe_d.F1))
+    d = jax.tree.map(lambda x, safe: jnp.where(valid, x, safe), d, safe_d)
     r = _slip(d, opts)
     restuck = r["outcome"] == _RESTUCK
     t_unit = time_scale(apparatus)

@@ -13,7 +13,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _cache, _exported
 from ._compile import jit
-from ._exact import _SAFE_APPARATUS, _SAFE_PARAMS, SolverOptions, stick_slip_cycle
+from ._exact import SolverOptions, _safe_apparatus, _safe_params, stick_slip_cycle
 from ._params import Apparatus, FrictionParams
 from ._progress import progress_bar
 from ._results import OBSERVABLES, Cycle
@@ -75,7 +75,7 @@ def _stored_cycle(rtol, atol, n_devices, chunk, cache_dir):
     sharding = NamedSharding(_mesh(), PartitionSpec("batch")) if n_devices > 1 else None
     # jax.export serializes trees of tuples, not granfric's classes: the program takes and
     # returns the leaves, and the classes are rebuilt around them here.
-    in_tree = jax.tree.structure((_SAFE_PARAMS, _SAFE_APPARATUS))
+    in_tree = jax.tree.structure((_safe_params(), _safe_apparatus()))
     out_tree = jax.tree.structure(Cycle(**dict.fromkeys(_FIELDS, 0)))
 
     def on_leaves(*leaves):

@@ -1,9 +1,9 @@
 """``--coordinator/--num-processes/--process-id``: one sweep spread over several processes.
 
 JAX's multi-process runtime (``jax.distributed.initialize``) must start before JAX makes
-its first array, and importing granfric makes some; so the command line reads these flags
-from the raw argument list and starts the runtime before anything imports granfric. This
-module therefore imports neither granfric nor JAX at import time.
+its first array (importing granfric makes none, but everything after does); so the command
+line reads these flags from the raw argument list and starts the runtime before anything
+else runs. This module therefore imports neither granfric nor JAX at import time.
 """
 
 from __future__ import annotations
