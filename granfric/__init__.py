@@ -21,6 +21,7 @@ if _os.environ.get("GRANFRIC_NO_X64", "") not in ("1", "true", "yes"):
     _jax.config.update("jax_enable_x64", True)
 
 from ._cache import enable_compilation_cache as enable_compilation_cache
+from ._compile import configure_xla_cpu as configure_xla_cpu
 from ._critical import critical_velocity as critical_velocity
 from ._dimensionless import Dimensionless as Dimensionless
 from ._dimensionless import force_scale as force_scale

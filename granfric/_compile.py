@@ -106,6 +106,81 @@ def filter_jit(fun=None, **kwargs):
     return _LazyJit(fun, lambda options: eqx.filter_jit(fun, compiler_options=options, **kwargs))
 
 
+#: XLA:CPU compiles a while loop whose iteration touches at most this many bytes into one
+#: kernel (its ``SmallWhileLoopHoistingPass``; XLA's default 1024). See ``configure_xla_cpu``.
+SMALL_LOOP_BYTES = 1 << 24
+#: The ``XLA_FLAGS`` entry of :func:`configure_xla_cpu`.
+XLA_CPU_FLAG = (
+    f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={SMALL_LOOP_BYTES}"
+)
+
+
+def _backend_started() -> bool:
+    # JAX has no public test of this; the private one is guarded (an older or newer JAX
+    # without it is taken as not started, and the flag then does what XLA makes of it).
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge.backends_are_initialized())
+    except (ImportError, AttributeError):  # pragma: no cover - depends on the JAX version
+        return False
+
+
+def add_xla_cpu_flag() -> bool:
+    """Put :data:`XLA_CPU_FLAG` into ``XLA_FLAGS`` where it can still take effect, without
+    raising: what the command line and :func:`configure_xla_cpu` share. Returns whether the
+    flag is in effect (or will be, at the backend's start)."""
+    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1":
+        return False
+    flags = os.environ.get("XLA_FLAGS", "")
+    if XLA_CPU_FLAG in flags.split():
+        return True
+    if "xla_backend_extra_options" in flags or _backend_started():
+        return False  # the user's own extra options win; a started backend reads no flags
+    os.environ["XLA_FLAGS"] = f"{flags} {XLA_CPU_FLAG}".strip()
+    return True
+
+
+def configure_xla_cpu() -> bool:
+    """Let XLA:CPU compile granfric's solver loops into single kernels (opt-in, global).
+
+    XLA:CPU runs a program one kernel per operation, at a fixed cost of about a
+    microsecond each, and a solver's while loops on arrays of a few elements are dozens of
+    operations per step: that fixed cost, not the arithmetic, was most of a model
+    evaluation. A loop whose iteration touches at most ``SMALL_LOOP_BYTES`` (16 MiB; XLA's
+    default is 1 KiB) is compiled instead into one kernel. A fit model's later calls then
+    take about a fifth of the time, the event model's and a NUTS leapfrog step's about a
+    quarter, with the same results to rounding (bit for bit for the cycle, its gradient and
+    the event model); compilation takes about as long
+    (``python benchmarks/bench_compile.py --xla-flag``, docs/architecture.md).
+
+    The setting is XLA's, read once when JAX starts its backend, and applies to every
+    program of the process, the user's own included: so importing granfric does not make
+    it. The ``granfric`` command line calls this at start-up; call it in a script or a
+    notebook before the first JAX computation. ``XLA_FLAGS`` that already hold
+    ``--xla_backend_extra_options`` are left as they are, and ``GRANFRIC_XLA_DEFAULTS=1``
+    turns it off (as it does granfric's compile options).
+
+    Returns:
+        True when the flag is in effect or will be when JAX starts; False when
+        ``GRANFRIC_XLA_DEFAULTS=1`` or the user's ``XLA_FLAGS`` set XLA's extra options.
+
+    Raises:
+        RuntimeError: JAX's backend has started already without the flag (it can no longer
+            take effect in this process).
+    """
+    if add_xla_cpu_flag():
+        return True
+    flags = os.environ.get("XLA_FLAGS", "")
+    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1" or "xla_backend_extra_options" in flags:
+        return False
+    raise RuntimeError(
+        "granfric.configure_xla_cpu() was called after JAX started its backend, which reads "
+        "XLA_FLAGS only once: call it before the first JAX computation (or set XLA_FLAGS="
+        f"{XLA_CPU_FLAG} before starting Python)"
+    )
+
+
 #: Python's garbage-collector thresholds while the command line runs (``tracing_gc``), and
 #: in the test suite. Tracing a solver builds millions of short-lived objects, and with
 #: Python's defaults (700, 10, 10) the collector's passes over the growing heap took 15-20 %

@@ -2,13 +2,23 @@
 change no result."""
 
 import gc
+import os
+import subprocess
+import sys
+import textwrap
 
 import jax
 import numpy as np
 import pytest
 
 import granfric as gf
-from granfric._compile import CPU_OPTIONS, TRACING_GC_THRESHOLDS, compiler_options, tracing_gc
+from granfric._compile import (
+    CPU_OPTIONS,
+    TRACING_GC_THRESHOLDS,
+    XLA_CPU_FLAG,
+    compiler_options,
+    tracing_gc,
+)
 
 
 def test_cpu_programs_get_the_options_unless_told_not_to(monkeypatch):
@@ -38,6 +48,9 @@ def test_the_options_change_no_result_and_a_staged_call_compiles_without_them():
     assert int(own.status) == int(defaults.status) == int(staged.status) == 0
 
 
+CYCLE_NAMES = ("period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration")
+
+
 def test_tracing_gc_sets_its_thresholds_and_restores_the_callers_even_on_error():
     before = gc.get_threshold()
     try:
@@ -63,3 +76,103 @@ def test_the_command_line_leaves_the_gc_thresholds_as_it_found_them(capsys):
     finally:
         gc.set_threshold(*before)
     assert "Apparatus.k = 0.0 N/m is invalid" in capsys.readouterr().err
+
+
+def _python(code, **env_changes):
+    """Run ``code`` in a fresh Python, with the environment changed (None: removed); its
+    stdout, stripped."""
+    env = dict(os.environ)
+    for name, value in env_changes.items():
+        if value is None:
+            env.pop(name, None)
+        else:
+            env[name] = value
+    out = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    return out.stdout.strip()
+
+
+def test_importing_granfric_and_fitting_starts_no_backend():
+    """configure_xla_cpu works after the imports: they make no JAX array."""
+    code = """
+        import granfric, fitting, fitting.cli
+        from jax._src import xla_bridge
+        print(xla_bridge.backends_are_initialized())
+    """
+    assert _python(code) == "False"
+
+
+def test_configure_xla_cpu_before_and_after_the_backend_starts():
+    """Before the first computation the flag goes into XLA_FLAGS and XLA compiles a small
+    loop into one kernel (a ``xla_cpu_small_call``; without the flag it does not); again
+    later, it is a no-op. Once the backend has started without it, the call says why it
+    cannot take effect; the user's own extra options and GRANFRIC_XLA_DEFAULTS=1 are left
+    alone."""
+    loop = """
+        import jax, jax.numpy as jnp
+        def f(x):
+            body = lambda c: (c[0] + 1, jnp.sin(c[1]) * 1.0001)
+            return jax.lax.while_loop(lambda c: c[0] < 9, body, (0, x))[1]
+        hoisted = "xla_cpu_small_call" in jax.jit(f).lower(jnp.ones(64)).compile().as_text()
+    """
+    before = _python(
+        """
+        import os
+        import granfric as gf
+        print(gf.configure_xla_cpu(), os.environ["XLA_FLAGS"])
+        """
+        + loop
+        + """
+        print(hoisted, gf.configure_xla_cpu())
+        """,
+        XLA_FLAGS=None,
+        GRANFRIC_XLA_DEFAULTS=None,
+    ).splitlines()
+    assert before == [f"True {XLA_CPU_FLAG}", "True True"]
+    after = _python(
+        """
+        import os
+        import granfric as gf
+        """
+        + loop
+        + """
+        try:
+            gf.configure_xla_cpu()
+        except RuntimeError as exc:
+            print(hoisted, "XLA_FLAGS" in os.environ, str(exc))
+        os.environ["XLA_FLAGS"] = "--xla_backend_extra_options=a=1"
+        print(gf.configure_xla_cpu(), os.environ["XLA_FLAGS"])
+        os.environ["XLA_FLAGS"] = ""
+        os.environ["GRANFRIC_XLA_DEFAULTS"] = "1"
+        print(gf.configure_xla_cpu(), repr(os.environ["XLA_FLAGS"]))
+        """,
+        XLA_FLAGS=None,
+        GRANFRIC_XLA_DEFAULTS=None,
+    ).splitlines()
+    assert after[0].startswith("False False granfric.configure_xla_cpu() was called after JAX")
+    assert "call it before the first JAX computation" in after[0]
+    assert after[1:] == ["False --xla_backend_extra_options=a=1", "False ''"]
+
+
+def test_small_loop_kernels_change_no_result():
+    """The suite runs with the flag (conftest.py): the cycle's solver loops are compiled
+    into single kernels, and a process without the flag gives the same cycle, bit for bit."""
+    assert XLA_CPU_FLAG in os.environ.get("XLA_FLAGS", "").split()
+    p, a = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
+    own = gf.stick_slip_cycle(p, a)
+    if jax.default_backend() == "cpu":
+        text = jax.jit(gf.stick_slip_cycle).lower(p, a).compile().as_text()
+        assert "xla_cpu_small_call" in text
+    code = """
+        import granfric as gf
+        c = gf.stick_slip_cycle(gf.FrictionParams.paper(), gf.Apparatus.paper_fig2())
+        print(repr([float(getattr(c, n)) for n in NAMES]), int(c.status))
+    """.replace("NAMES", repr(CYCLE_NAMES))
+    values, status = _python(code, XLA_FLAGS=None).rsplit(" ", 1)
+    assert eval(values) == [float(getattr(own, n)) for n in CYCLE_NAMES]  # noqa: S307
+    assert int(status) == int(own.status) == 0
