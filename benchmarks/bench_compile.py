@@ -1,6 +1,6 @@
 """Start-up cost of granfric's largest programs, with granfric's diffrax loop and with
 diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--only PROGRAM]
-[--emitters | --batch | --gc | --gradient-cache]).
+[--emitters | --xla-flag | --batch | --gc | --gradient-cache]).
 
 granfric traces its solves with diffrax's integration loop whose t1 − 100 ULP floor is
 computed in closed form instead of 100 chained ``nextafter``s (granfric/_diffeqsolve.py;
@@ -23,6 +23,11 @@ Programs:
 XLA's classic fusion emitters) with XLA's defaults (``GRANFRIC_XLA_DEFAULTS=1``), on the
 same programs in the same way. Both modes print the largest difference between the
 later-call results of all the runs, over the largest value (0: bit for bit).
+
+Every process runs with granfric's XLA:CPU flag (``granfric.configure_xla_cpu``, as the
+command line and the test suite do); ``--xla-flag`` compares instead with it and without it
+(XLA's 1 KiB threshold for compiling a loop into one kernel), on the same programs in the
+same way.
 
 ``--batch`` compares instead the fit model's layout: the points of each batch (cycles,
 trajectories) solved one after another in a ``lax.map``, as ``fitting.FitProblem`` does on
@@ -52,6 +57,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from granfric._compile import XLA_CPU_FLAG  # noqa: E402
 
 _PROGRAMS = {
     "fit model": """
@@ -105,6 +112,9 @@ _RUNNER = """
 import gc, json, os, sys, time
 from pathlib import Path
 import jax
+if os.environ.get("BENCH_NO_XLA_CPU_FLAG") != "1":
+    import granfric
+    granfric.configure_xla_cpu()  # not under GRANFRIC_XLA_DEFAULTS=1 (--emitters)
 jax.config.update("jax_enable_x64", True)
 if os.environ.get("BENCH_TRACING_GC") == "1":
     from granfric._compile import TRACING_GC_THRESHOLDS
@@ -126,6 +136,7 @@ print(json.dumps({{"first": first, "later": sorted(later)[2]}}))
 _OTHER = {
     "loop": ("GRANFRIC_DIFFRAX_OWN_LOOP", "diffrax's loop", "with diffrax's own loop"),
     "emitters": ("GRANFRIC_XLA_DEFAULTS", "XLA's defaults", "with XLA's defaults"),
+    "xla-flag": ("BENCH_NO_XLA_CPU_FLAG", "without the flag", "without the XLA:CPU flag"),
     "batch": ("GRANFRIC_FIT_VMAP", "one vmapped batch", "vmapped"),
     "gc": (None, "Python's GC defaults", "with Python's GC defaults"),
 }
@@ -133,13 +144,16 @@ _OTHER = {
 
 def run(program: str, other: bool, mode: str = "loop") -> dict:
     """One fresh process: ``other`` selects the comparison of ``mode`` (``_OTHER``:
-    diffrax's own loop, XLA's default compile options, the fit model vmapped, or Python's
-    garbage-collector defaults where granfric's run gets ``TRACING_GC_THRESHOLDS``)."""
+    diffrax's own loop, XLA's default compile options, no XLA:CPU flag, the fit model
+    vmapped, or Python's garbage-collector defaults where granfric's run gets
+    ``TRACING_GC_THRESHOLDS``)."""
     env = {
         k: v
         for k, v in os.environ.items()
-        if not k.startswith("GRANFRIC_") and k != "BENCH_TRACING_GC"
+        if not k.startswith("GRANFRIC_") and k not in ("BENCH_TRACING_GC", "BENCH_NO_XLA_CPU_FLAG")
     }
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if f != XLA_CPU_FLAG]
+    env["XLA_FLAGS"] = " ".join(flags)  # the runner adds the flag, or not
     env["GRANFRIC_NO_CACHE"] = "1"
     if mode == "gc" and not other:
         env["BENCH_TRACING_GC"] = "1"
@@ -180,6 +194,7 @@ import sys, time
 import jax
 jax.config.update("jax_enable_x64", True)
 import granfric as gf
+gf.configure_xla_cpu()
 gf.enable_compilation_cache()
 p = gf.FrictionParams.paper()
 a = gf.Apparatus.paper_fig2()
@@ -227,6 +242,11 @@ def main(argv=None):
         help="compare granfric's XLA:CPU compile options with XLA's defaults instead",
     )
     modes.add_argument(
+        "--xla-flag",
+        action="store_true",
+        help="compare granfric's XLA:CPU flag (granfric.configure_xla_cpu) with none instead",
+    )
+    modes.add_argument(
         "--batch",
         action="store_true",
         help="compare the fit model solved one point after another with one vmapped batch "
@@ -251,7 +271,17 @@ def main(argv=None):
     if args.gradient_cache:
         gradient_cache(args.repeats)
         return
-    mode = "emitters" if args.emitters else "batch" if args.batch else "gc" if args.gc else "loop"
+    mode = (
+        "emitters"
+        if args.emitters
+        else "xla-flag"
+        if args.xla_flag
+        else "batch"
+        if args.batch
+        else "gc"
+        if args.gc
+        else "loop"
+    )
     _, other_name, other_col = _OTHER[mode]
     programs = ["fit model"] if args.batch else [args.only] if args.only else list(_PROGRAMS)
     rows = []

@@ -16,6 +16,11 @@ one-line probe (an unknown option is a ``JaxRuntimeError``, where an unknown ``X
 entry aborts the process), so it gets no options instead of failing. The probe runs at the
 first call of a granfric program, not at import: it needs JAX's backend, which must not be
 initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
+
+One setting cannot go through ``compiler_options``: the size below which XLA:CPU compiles
+a while loop into one kernel, a map-valued debug option that JAX passes only from
+``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (the command line, the test
+suite and the notebooks call it), before JAX starts its backend.
 """
 
 from __future__ import annotations
@@ -148,11 +153,12 @@ def configure_xla_cpu() -> bool:
     microsecond each, and a solver's while loops on arrays of a few elements are dozens of
     operations per step: that fixed cost, not the arithmetic, was most of a model
     evaluation. A loop whose iteration touches at most ``SMALL_LOOP_BYTES`` (16 MiB; XLA's
-    default is 1 KiB) is compiled instead into one kernel. A fit model's later calls then
-    take about a fifth of the time, the event model's and a NUTS leapfrog step's about a
-    quarter, with the same results to rounding (bit for bit for the cycle, its gradient and
-    the event model); compilation takes about as long
-    (``python benchmarks/bench_compile.py --xla-flag``, docs/architecture.md).
+    default is 1 KiB) is compiled instead into one kernel. The later calls of a fit's model,
+    the critical velocity, a cycle's gradient and an event fit's model then take 0.37–0.44
+    of the time, with the same results to rounding (within 5.3e-15 of the largest value;
+    bit for bit for the gradient and the event model), and their first calls 0.93–1.02
+    (``python benchmarks/bench_compile.py --xla-flag``); a NUTS leapfrog step of the event
+    posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md).
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make
