@@ -97,6 +97,17 @@ def _python(code, **env_changes):
     return out.stdout.strip()
 
 
+#: Code that sets ``hoisted``: whether XLA compiled a small while loop into one kernel.
+#: (Indented as the snippets it is joined to, which ``_python`` dedents.)
+_SMALL_LOOP = """
+        import jax, jax.numpy as jnp
+        def f(x):
+            body = lambda c: (c[0] + 1, jnp.sin(c[1]) * 1.0001)
+            return jax.lax.while_loop(lambda c: c[0] < 9, body, (0, x))[1]
+        hoisted = "xla_cpu_small_call" in jax.jit(f).lower(jnp.ones(64)).compile().as_text()
+"""
+
+
 def test_importing_granfric_and_fitting_starts_no_backend():
     """configure_xla_cpu works after the imports: they make no JAX array."""
     code = """
@@ -113,13 +124,7 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
     later, it is a no-op. Once the backend has started without it, the call says why it
     cannot take effect; the user's own extra options and GRANFRIC_XLA_DEFAULTS=1 are left
     alone."""
-    loop = """
-        import jax, jax.numpy as jnp
-        def f(x):
-            body = lambda c: (c[0] + 1, jnp.sin(c[1]) * 1.0001)
-            return jax.lax.while_loop(lambda c: c[0] < 9, body, (0, x))[1]
-        hoisted = "xla_cpu_small_call" in jax.jit(f).lower(jnp.ones(64)).compile().as_text()
-    """
+    loop = _SMALL_LOOP
     before = _python(
         """
         import os
@@ -176,3 +181,22 @@ def test_small_loop_kernels_change_no_result():
     values, status = _python(code, XLA_FLAGS=None).rsplit(" ", 1)
     assert eval(values) == [float(getattr(own, n)) for n in CYCLE_NAMES]  # noqa: S307
     assert int(status) == int(own.status) == 0
+
+
+def test_the_command_line_sets_the_flag_before_jax_starts():
+    """A command's run (here one refused after its arguments made arrays) starts with the
+    flag in XLA_FLAGS, early enough to take effect: a small loop compiled afterwards in
+    the same process is one kernel."""
+    code = (
+        """
+        import os
+        from fitting.cli import main
+        code = main(["simulate", "--k", "0", "--M", "1", "--V", "1"])  # refused: exit 2
+        """
+        + _SMALL_LOOP
+        + """
+        print(code, hoisted, os.environ["XLA_FLAGS"])
+        """
+    )
+    out = _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()[-1]
+    assert out == f"2 True {XLA_CPU_FLAG}"
