@@ -24,10 +24,9 @@ XLA's classic fusion emitters) with XLA's defaults (``GRANFRIC_XLA_DEFAULTS=1``)
 same programs in the same way. Both modes print the largest difference between the
 later-call results of all the runs, over the largest value (0: bit for bit).
 
-Every process runs with granfric's XLA:CPU flag (``granfric.configure_xla_cpu``, as the
-command line and the test suite do); ``--xla-flag`` compares instead with it and without it
-(XLA's 1 KiB threshold for compiling a loop into one kernel), on the same programs in the
-same way.
+``--xla-flag`` compares instead XLA's defaults (its 1 KiB threshold for compiling a loop
+into one kernel, as the command line and the test suite run) with the opt-in flag of
+``granfric.configure_xla_cpu`` (16 MiB), on the same programs in the same way.
 
 ``--batch`` compares instead the fit model's layout: the points of each batch (cycles,
 trajectories) solved one after another in a ``lax.map``, as ``fitting.FitProblem`` does on
@@ -112,9 +111,9 @@ _RUNNER = """
 import gc, json, os, sys, time
 from pathlib import Path
 import jax
-if os.environ.get("BENCH_NO_XLA_CPU_FLAG") != "1":
+if os.environ.get("BENCH_XLA_CPU_FLAG") == "1":
     import granfric
-    granfric.configure_xla_cpu()  # not under GRANFRIC_XLA_DEFAULTS=1 (--emitters)
+    assert granfric.configure_xla_cpu()
 jax.config.update("jax_enable_x64", True)
 if os.environ.get("BENCH_TRACING_GC") == "1":
     from granfric._compile import TRACING_GC_THRESHOLDS
@@ -136,7 +135,7 @@ print(json.dumps({{"first": first, "later": sorted(later)[2]}}))
 _OTHER = {
     "loop": ("GRANFRIC_DIFFRAX_OWN_LOOP", "diffrax's loop", "with diffrax's own loop"),
     "emitters": ("GRANFRIC_XLA_DEFAULTS", "XLA's defaults", "with XLA's defaults"),
-    "xla-flag": ("BENCH_NO_XLA_CPU_FLAG", "without the flag", "without the XLA:CPU flag"),
+    "xla-flag": ("BENCH_XLA_CPU_FLAG", "with the flag", "with the XLA:CPU flag"),
     "batch": ("GRANFRIC_FIT_VMAP", "one vmapped batch", "vmapped"),
     "gc": (None, "Python's GC defaults", "with Python's GC defaults"),
 }
@@ -144,13 +143,13 @@ _OTHER = {
 
 def run(program: str, other: bool, mode: str = "loop") -> dict:
     """One fresh process: ``other`` selects the comparison of ``mode`` (``_OTHER``:
-    diffrax's own loop, XLA's default compile options, no XLA:CPU flag, the fit model
+    diffrax's own loop, XLA's default compile options, the XLA:CPU flag, the fit model
     vmapped, or Python's garbage-collector defaults where granfric's run gets
     ``TRACING_GC_THRESHOLDS``)."""
     env = {
         k: v
         for k, v in os.environ.items()
-        if not k.startswith("GRANFRIC_") and k not in ("BENCH_TRACING_GC", "BENCH_NO_XLA_CPU_FLAG")
+        if not k.startswith("GRANFRIC_") and k not in ("BENCH_TRACING_GC", "BENCH_XLA_CPU_FLAG")
     }
     flags = [f for f in env.get("XLA_FLAGS", "").split() if f != XLA_CPU_FLAG]
     env["XLA_FLAGS"] = " ".join(flags)  # the runner adds the flag, or not
@@ -194,7 +193,6 @@ import sys, time
 import jax
 jax.config.update("jax_enable_x64", True)
 import granfric as gf
-gf.configure_xla_cpu()
 gf.enable_compilation_cache()
 p = gf.FrictionParams.paper()
 a = gf.Apparatus.paper_fig2()
@@ -244,7 +242,7 @@ def main(argv=None):
     modes.add_argument(
         "--xla-flag",
         action="store_true",
-        help="compare granfric's XLA:CPU flag (granfric.configure_xla_cpu) with none instead",
+        help="compare XLA's defaults with the flag of granfric.configure_xla_cpu instead",
     )
     modes.add_argument(
         "--batch",

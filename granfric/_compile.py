@@ -19,8 +19,8 @@ initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
 
 One setting cannot go through ``compiler_options``: the size below which XLA:CPU compiles
 a while loop into one kernel, a map-valued debug option that JAX passes only from
-``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (the command line, the test
-suite and the notebooks call it), before JAX starts its backend.
+``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (notebooks/05 calls it),
+before JAX starts its backend.
 """
 
 from __future__ import annotations
@@ -133,8 +133,8 @@ def _backend_started() -> bool:
 
 def add_xla_cpu_flag() -> bool:
     """Put :data:`XLA_CPU_FLAG` into ``XLA_FLAGS`` where it can still take effect, without
-    raising: what the command line and :func:`configure_xla_cpu` share. Returns whether the
-    flag is in effect (or will be, at the backend's start)."""
+    raising (:func:`configure_xla_cpu` raises where it cannot). Returns whether the flag is
+    in effect (or will be, at the backend's start)."""
     if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1":
         return False
     flags = os.environ.get("XLA_FLAGS", "")
@@ -158,14 +158,16 @@ def configure_xla_cpu() -> bool:
     of the time, with the same results to rounding (within 5.3e-15 of the largest value;
     bit for bit for the gradient and the event model), and their first calls 0.93–1.02
     (``python benchmarks/bench_compile.py --xla-flag``); a NUTS leapfrog step of the event
-    posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md).
+    posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md). It pays
+    where running dominates (sampling, long fits); where compiling does it can cost: the
+    test suite, mostly compilation, took 685 and 687 s with it against 560 s without, run
+    alternately, so neither the suite nor the command line uses it.
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make
-    it. The ``granfric`` command line calls this at start-up; call it in a script or a
-    notebook before the first JAX computation. ``XLA_FLAGS`` that already hold
-    ``--xla_backend_extra_options`` are left as they are, and ``GRANFRIC_XLA_DEFAULTS=1``
-    turns it off (as it does granfric's compile options).
+    it. Call it in a script or a notebook before the first JAX computation.
+    ``XLA_FLAGS`` that already hold ``--xla_backend_extra_options`` are left as they are,
+    and ``GRANFRIC_XLA_DEFAULTS=1`` turns it off (as it does granfric's compile options).
 
     Returns:
         True when the flag is in effect or will be when JAX starts; False when

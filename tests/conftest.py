@@ -29,10 +29,6 @@ import granfric  # noqa: E402
 from granfric._compile import TRACING_GC_THRESHOLDS  # noqa: E402
 
 granfric.enable_compilation_cache()
-# XLA:CPU compiles the solvers' loops into single kernels, as under the command line
-# (granfric.configure_xla_cpu); the controlling process puts the flag into XLA_FLAGS before
-# any backend starts, and its workers inherit it.
-granfric.configure_xla_cpu()
 # The collector runs as under the command line (granfric._compile.tracing_gc): most of the
 # suite is tracing, and the default thresholds spent 15-20 % of a trace collecting.
 gc.set_threshold(*TRACING_GC_THRESHOLDS)

@@ -165,38 +165,21 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
 
 
 def test_small_loop_kernels_change_no_result():
-    """The suite runs with the flag (conftest.py): the cycle's solver loops are compiled
-    into single kernels, and a process without the flag gives the same cycle, bit for bit."""
-    assert XLA_CPU_FLAG in os.environ.get("XLA_FLAGS", "").split()
-    p, a = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
-    own = gf.stick_slip_cycle(p, a)
-    if jax.default_backend() == "cpu":
-        text = jax.jit(gf.stick_slip_cycle).lower(p, a).compile().as_text()
-        assert "xla_cpu_small_call" in text
+    """With the flag (a fresh process that calls configure_xla_cpu) a jit of the cycle has
+    its solver loops compiled into single kernels, and gives the cycle of this process
+    (XLA's defaults: the suite runs without the flag) bit for bit."""
+    assert XLA_CPU_FLAG not in os.environ.get("XLA_FLAGS", "").split()
+    own = gf.stick_slip_cycle(gf.FrictionParams.paper(), gf.Apparatus.paper_fig2())
     code = """
+        import jax
         import granfric as gf
-        c = gf.stick_slip_cycle(gf.FrictionParams.paper(), gf.Apparatus.paper_fig2())
-        print(repr([float(getattr(c, n)) for n in NAMES]), int(c.status))
+        assert gf.configure_xla_cpu()
+        p, a = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
+        c = gf.stick_slip_cycle(p, a)
+        text = jax.jit(gf.stick_slip_cycle).lower(p, a).compile().as_text()
+        print("xla_cpu_small_call" in text, int(c.status))
+        print(repr([float(getattr(c, n)) for n in NAMES]))
     """.replace("NAMES", repr(CYCLE_NAMES))
-    values, status = _python(code, XLA_FLAGS=None).rsplit(" ", 1)
+    hoisted, values = _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()[-2:]
+    assert hoisted == "True 0" and int(own.status) == 0
     assert eval(values) == [float(getattr(own, n)) for n in CYCLE_NAMES]  # noqa: S307
-    assert int(status) == int(own.status) == 0
-
-
-def test_the_command_line_sets_the_flag_before_jax_starts():
-    """A command's run (here one refused after its arguments made arrays) starts with the
-    flag in XLA_FLAGS, early enough to take effect: a small loop compiled afterwards in
-    the same process is one kernel."""
-    code = (
-        """
-        import os
-        from fitting.cli import main
-        code = main(["simulate", "--k", "0", "--M", "1", "--V", "1"])  # refused: exit 2
-        """
-        + _SMALL_LOOP
-        + """
-        print(code, hoisted, os.environ["XLA_FLAGS"])
-        """
-    )
-    out = _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()[-1]
-    assert out == f"2 True {XLA_CPU_FLAG}"

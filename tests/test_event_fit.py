@@ -111,12 +111,10 @@ def test_runs_by_recording_and_one_after_another_equal_one_vmapped_run(recording
     of 20 slips, its windows padded 64 samples past the longest (so both runs are cut): at
     the fitted θ all three give the same residuals, Jacobian blocks, model force and slip
     durations up to rounding, 0 in the cut padding, and flag the same events (measured,
-    relative to each quantity's largest value: the runs within 2.7e-16 of one vmapped run;
-    one after another r 1.3e-13, J_shared 3.7e-13, J_event 1.5e-12, F 6.5e-15, the
-    adaptive solves' rounding differing; and slip durations 1.1e-11, the re-stick time
-    being located to the event root finder's tolerance, 1e-11, where XLA compiles the
-    solvers' loops into single kernels: granfric.configure_xla_cpu)."""
-    tol_mapped = dict(r=1e-12, Jg=1e-12, Je=1e-11, F=5e-14, T=5e-11)
+    relative to each quantity's largest value: the runs within 7.9e-16 of one vmapped run;
+    one after another r 1.5e-13, J_shared 1.9e-13, J_event 1.7e-12, F 7.2e-15, slip
+    durations 5.1e-15, the adaptive solves' rounding differing)."""
+    tol_mapped = dict(r=1e-12, Jg=1e-12, Je=1e-11, F=5e-14, T=5e-14)
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
     ev = recording["events"]
     halves = [ev[:20], ev[20:]]  # one dict per slip

@@ -25,8 +25,8 @@ def test_notebook_executes(path, monkeypatch):
     # A fresh kernel sees the devices a user's would: not the extra CPU devices that
     # in-process command-line tests of this worker may have put into XLA_FLAGS
     # (fitting.cli.use_all_cpu_cores), which would make a notebook's numbers depend on
-    # the order the tests ran in. The notebooks set granfric's XLA:CPU flag themselves, in
-    # their first cell (granfric.configure_xla_cpu), as a user's would.
+    # the order the tests ran in. notebooks/05 sets granfric's XLA:CPU flag itself, in its
+    # first cell (granfric.configure_xla_cpu), as a user's would.
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     # The kernel runs in notebooks/, as it would for a user; the notebooks write only to
     # temporary folders of their own.

@@ -132,13 +132,9 @@ def test_kinematics_only_F0_posterior_is_its_prior(kinematics):
     logF0 = np.log(np.asarray(post.idata.posterior["F0"]).ravel())
     mu, sd = math.log(0.44), math.log(3.0)  # the default prior: lognormal(0.44, 3)
     ess = s["ess_bulk"]["F0"]
-    # Monte Carlo errors, 4 of them allowed: the mean's sd/sqrt(ess) with the bulk ESS; the
-    # sd's sd/sqrt(2 ess_sd) with ArviZ's ESS of the sd estimate, which NUTS's
-    # anticorrelated draws help less than the mean's (measured at seed 0: 93 against a bulk
-    # ESS of 408).
+    # MC errors: mean sd/sqrt(ess), sd ~ sd/sqrt(2 ess); allowed 4 of them.
     assert abs(logF0.mean() - mu) < 4 * sd / math.sqrt(ess), (logF0.mean(), mu, ess)
-    ess_sd = float(az.ess(np.log(np.asarray(post.idata.posterior["F0"])), method="sd"))
-    assert abs(logF0.std() / sd - 1) < 4 / math.sqrt(2 * ess_sd), (logF0.std(), sd, ess_sd)
+    assert abs(logF0.std() / sd - 1) < 4 / math.sqrt(2 * ess), (logF0.std(), sd, ess)
     assert s["prior_95"]["F0"] == pytest.approx([0.44 / 3**1.959964, 0.44 * 3**1.959964])
     for name in ("alpha", "b", "F1"):
         # tight: the data fix log p to a few per cent, against the prior's 1.1

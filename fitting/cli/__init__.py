@@ -88,12 +88,6 @@ def main(argv=None) -> int:
             argv[0] in ("sweep", "phase-diagram") or (argv[0] == "fit" and "--posterior" in argv)
         ):
             use_all_cpu_cores()  # sweeps shard points, posterior sampling shards chains
-        if argv and argv[0] not in _NO_COMPILATION:
-            # XLA:CPU compiles the solvers' loops into single kernels (granfric.configure_xla_cpu);
-            # like the device count, it must be in XLA_FLAGS before JAX starts its backend.
-            from granfric._compile import add_xla_cpu_flag
-
-            add_xla_cpu_flag()
         if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
             from ._distributed import initialize_from_argv
 
