@@ -160,8 +160,9 @@ def configure_xla_cpu() -> bool:
     (``python benchmarks/bench_compile.py --xla-flag``); a NUTS leapfrog step of the event
     posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md). It pays
     where running dominates (sampling, long fits); where compiling does it can cost: the
-    test suite, mostly compilation, took 685 and 687 s with it against 560 s without, run
-    alternately, so neither the suite nor the command line uses it.
+    test suite, mostly compilation, took 685 and 687 s with it against 560 and 642 s
+    without, fresh clones run one after another, so neither the suite nor the command line
+    uses it.
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make
