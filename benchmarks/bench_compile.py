@@ -269,17 +269,10 @@ def main(argv=None):
     if args.gradient_cache:
         gradient_cache(args.repeats)
         return
-    mode = (
-        "emitters"
-        if args.emitters
-        else "xla-flag"
-        if args.xla_flag
-        else "batch"
-        if args.batch
-        else "gc"
-        if args.gc
-        else "loop"
-    )
+    chosen = [
+        m for m in ("emitters", "xla-flag", "batch", "gc") if getattr(args, m.replace("-", "_"))
+    ]
+    mode = chosen[0] if chosen else "loop"
     _, other_name, other_col = _OTHER[mode]
     programs = ["fit model"] if args.batch else [args.only] if args.only else list(_PROGRAMS)
     rows = []

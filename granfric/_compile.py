@@ -131,21 +131,6 @@ def _backend_started() -> bool:
         return False
 
 
-def add_xla_cpu_flag() -> bool:
-    """Put :data:`XLA_CPU_FLAG` into ``XLA_FLAGS`` where it can still take effect, without
-    raising (:func:`configure_xla_cpu` raises where it cannot). Returns whether the flag is
-    in effect (or will be, at the backend's start)."""
-    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1":
-        return False
-    flags = os.environ.get("XLA_FLAGS", "")
-    if XLA_CPU_FLAG in flags.split():
-        return True
-    if "xla_backend_extra_options" in flags or _backend_started():
-        return False  # the user's own extra options win; a started backend reads no flags
-    os.environ["XLA_FLAGS"] = f"{flags} {XLA_CPU_FLAG}".strip()
-    return True
-
-
 def configure_xla_cpu() -> bool:
     """Let XLA:CPU compile granfric's solver loops into single kernels (opt-in, global).
 
@@ -178,11 +163,16 @@ def configure_xla_cpu() -> bool:
         RuntimeError: JAX's backend has started already without the flag (it can no longer
             take effect in this process).
     """
-    if add_xla_cpu_flag():
-        return True
-    flags = os.environ.get("XLA_FLAGS", "")
-    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1" or "xla_backend_extra_options" in flags:
+    if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1":
         return False
+    flags = os.environ.get("XLA_FLAGS", "")
+    if XLA_CPU_FLAG in flags.split():
+        return True
+    if "xla_backend_extra_options" in flags:
+        return False  # the user's own extra options win
+    if not _backend_started():
+        os.environ["XLA_FLAGS"] = f"{flags} {XLA_CPU_FLAG}".strip()
+        return True
     raise RuntimeError(
         "granfric.configure_xla_cpu() was called after JAX started its backend, which reads "
         "XLA_FLAGS only once: call it before the first JAX computation (or set XLA_FLAGS="

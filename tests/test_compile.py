@@ -30,6 +30,9 @@ def test_cpu_programs_get_the_options_unless_told_not_to(monkeypatch):
     assert compiler_options.__wrapped__() == {}
 
 
+CYCLE_NAMES = ("period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration")
+
+
 def test_the_options_change_no_result_and_a_staged_call_compiles_without_them():
     """The cycle as granfric's own program (its options) and as a user's jit of it (XLA's
     defaults; the same computation, the inputs arguments of both) agree bit for bit. A
@@ -40,15 +43,12 @@ def test_the_options_change_no_result_and_a_staged_call_compiles_without_them():
     own = gf.stick_slip_cycle(p, a)
     defaults = jax.jit(gf.stick_slip_cycle)(p, a)
     staged = jax.jit(lambda: gf.stick_slip_cycle(p, a))()
-    for name in ("period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration"):
+    for name in CYCLE_NAMES:
         x, y, z = (float(getattr(c, name)) for c in (own, defaults, staged))
         assert np.isfinite(x) and x == y, (name, x, y)
         # measured: up to 9 ulp (1.8e-15 relative, the amplitude)
         assert abs(z - x) <= 1e-14 * abs(x), (name, x, z)
     assert int(own.status) == int(defaults.status) == int(staged.status) == 0
-
-
-CYCLE_NAMES = ("period", "amplitude", "dx_max", "dx_min", "v_max", "slip_duration")
 
 
 def test_tracing_gc_sets_its_thresholds_and_restores_the_callers_even_on_error():
@@ -124,14 +124,13 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
     later, it is a no-op. Once the backend has started without it, the call says why it
     cannot take effect; the user's own extra options and GRANFRIC_XLA_DEFAULTS=1 are left
     alone."""
-    loop = _SMALL_LOOP
     before = _python(
         """
         import os
         import granfric as gf
         print(gf.configure_xla_cpu(), os.environ["XLA_FLAGS"])
         """
-        + loop
+        + _SMALL_LOOP
         + """
         print(hoisted, gf.configure_xla_cpu())
         """,
@@ -144,7 +143,7 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
         import os
         import granfric as gf
         """
-        + loop
+        + _SMALL_LOOP
         + """
         try:
             gf.configure_xla_cpu()
