@@ -129,12 +129,16 @@ def test_kinematics_only_F0_posterior_is_its_prior(kinematics):
     post, _ = kinematics
     s = post.summary
     assert not post.fit.identifiable["F0"]  # Gauss–Newton can only say "not identifiable"
-    logF0 = np.log(np.asarray(post.idata.posterior["F0"]).ravel())
+    chains = np.log(np.asarray(post.idata.posterior["F0"]))  # (chain, draw)
     mu, sd = math.log(0.44), math.log(3.0)  # the default prior: lognormal(0.44, 3)
-    ess = s["ess_bulk"]["F0"]
-    # MC errors: mean sd/sqrt(ess), sd ~ sd/sqrt(2 ess); allowed 4 of them.
-    assert abs(logF0.mean() - mu) < 4 * sd / math.sqrt(ess), (logF0.mean(), mu, ess)
-    assert abs(logF0.std() / sd - 1) < 4 / math.sqrt(2 * ess), (logF0.std(), sd, ess)
+    # The Monte-Carlo errors of this run's mean and sd of log F0, from the chains (ArviZ's
+    # mcse of each: the sd's rests on the tails, whose effective draws are fewer than the
+    # bulk's, so sd/sqrt(2 ess_bulk) would understate it); allowed 4 of them.
+    mcse_mean = float(az.mcse(chains, method="mean"))
+    mcse_sd = float(az.mcse(chains, method="sd"))
+    assert mcse_sd < 0.15 * sd, (mcse_sd, sd)  # long enough for the check to mean something
+    assert abs(chains.mean() - mu) < 4 * mcse_mean, (chains.mean(), mu, mcse_mean)
+    assert abs(chains.std() - sd) < 4 * mcse_sd, (chains.std(), sd, mcse_sd)
     assert s["prior_95"]["F0"] == pytest.approx([0.44 / 3**1.959964, 0.44 * 3**1.959964])
     for name in ("alpha", "b", "F1"):
         # tight: the data fix log p to a few per cent, against the prior's 1.1
