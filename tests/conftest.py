@@ -8,12 +8,24 @@ under pytest-xdist (``-n auto`` in pyproject): the controlling process loads thi
 first and sets ``GRANFRIC_CACHE_DIR``, and its workers inherit it, so all workers (and the
 command-line subprocesses they start) share one cache, and a function compiled by one is
 loaded by the others.
+
+The session also compiles the tests' own programs (a ``jax.grad``, ``jax.vmap`` or
+``jax.jit`` of a granfric function, which granfric's compile options do not reach, see
+granfric/_compile.py) with the XLA:CPU fusion emitters granfric's programs use
+(``--xla_cpu_use_fusion_emitters=false`` in ``XLA_FLAGS``, set here for the workers and the
+subprocesses to inherit). Most of the suite is compiling, and with them XLA compiled the
+programs of four of its costliest modules (test_gradients, test_vmap, test_critical,
+test_random_threshold) in 144 and 130 s against 200 and 189 s, runs alternated, with the
+same results up to rounding (docs/architecture.md). The notebooks run in kernels without
+it, as a user's would.
 """
 
 import atexit
 import gc
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 
 import jax
@@ -24,6 +36,36 @@ if not os.environ.get("GRANFRIC_CACHE_DIR"):
     _session_cache = tempfile.mkdtemp(prefix="granfric-test-cache-")
     os.environ["GRANFRIC_CACHE_DIR"] = _session_cache
     atexit.register(shutil.rmtree, _session_cache, ignore_errors=True)
+
+#: The XLA:CPU option of granfric's programs (granfric._compile.CPU_OPTIONS), as a flag.
+CLASSIC_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+
+
+def _classic_emitters_for_the_session():
+    """Put CLASSIC_EMITTERS into XLA_FLAGS, once, in the controlling process (the workers
+    inherit it), unless the session runs with XLA's defaults or the user's XLA_FLAGS choose
+    the emitters. A jaxlib that does not know the flag aborts at start-up where XLA_FLAGS
+    hold it, so a short subprocess tries it first and the session goes without it if that
+    fails."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if (
+        os.environ.get("PYTEST_XDIST_WORKER")
+        or os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1"
+        or "xla_cpu_use_fusion_emitters" in flags
+    ):
+        return
+    flags = f"{flags} {CLASSIC_EMITTERS}".strip()
+    probe = subprocess.run(
+        [sys.executable, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
+        env=dict(os.environ, XLA_FLAGS=flags),
+        capture_output=True,
+        timeout=300,
+    )
+    if probe.returncode == 0:
+        os.environ["XLA_FLAGS"] = flags
+
+
+_classic_emitters_for_the_session()
 
 import granfric  # noqa: E402
 from granfric._compile import TRACING_GC_THRESHOLDS  # noqa: E402

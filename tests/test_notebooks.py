@@ -22,11 +22,12 @@ def test_notebook_is_committed_without_outputs(path):
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    # A fresh kernel sees the devices a user's would: not the extra CPU devices that
-    # in-process command-line tests of this worker may have put into XLA_FLAGS
+    # A fresh kernel sees the devices and XLA settings a user's would: not the extra CPU
+    # devices that in-process command-line tests of this worker may have put into XLA_FLAGS
     # (fitting.cli.use_all_cpu_cores), which would make a notebook's numbers depend on
-    # the order the tests ran in. notebooks/05 sets granfric's XLA:CPU flag itself, in its
-    # first cell (granfric.configure_xla_cpu), as a user's would.
+    # the order the tests ran in, nor the session's fusion emitters (conftest.py).
+    # notebooks/05 sets granfric's XLA:CPU flag itself, in its first cell
+    # (granfric.configure_xla_cpu), as a user's would.
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     # The kernel runs in notebooks/, as it would for a user; the notebooks write only to
     # temporary folders of their own.
