@@ -16,8 +16,9 @@ granfric/_compile.py) with the XLA:CPU fusion emitters granfric's programs use
 subprocesses to inherit). Most of the suite is compiling, and with them XLA compiled the
 programs of four of its costliest modules (test_gradients, test_vmap, test_critical,
 test_random_threshold) in 144 and 130 s against 200 and 189 s, runs alternated, with the
-same results up to rounding (docs/architecture.md). The notebooks run in kernels without
-it, as a user's would.
+same results up to rounding; on the whole suite, whose compiling is mostly granfric's own
+programs, the gain is a few per cent at most, within the machine's drift
+(docs/architecture.md). The notebooks run in kernels without it, as a user's would.
 """
 
 import atexit
