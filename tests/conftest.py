@@ -38,12 +38,18 @@ if not os.environ.get("GRANFRIC_CACHE_DIR"):
     os.environ["GRANFRIC_CACHE_DIR"] = _session_cache
     atexit.register(shutil.rmtree, _session_cache, ignore_errors=True)
 
-#: The XLA:CPU option of granfric's programs (granfric._compile.CPU_OPTIONS), as a flag.
-CLASSIC_EMITTERS = "--xla_cpu_use_fusion_emitters=false"
+# Importing granfric starts no JAX backend (tests/test_compile.py), so XLA_FLAGS set below
+# still take effect in this process.
+import granfric  # noqa: E402
+from granfric._compile import CPU_OPTIONS, TRACING_GC_THRESHOLDS  # noqa: E402
+
+#: The XLA:CPU options of granfric's programs (CPU_OPTIONS: its classic fusion emitters),
+#: as XLA_FLAGS entries.
+CPU_OPTION_FLAGS = [f"--{name}={str(value).lower()}" for name, value in CPU_OPTIONS.items()]
 
 
 def _classic_emitters_for_the_session():
-    """Put CLASSIC_EMITTERS into XLA_FLAGS, once, in the controlling process (the workers
+    """Put CPU_OPTION_FLAGS into XLA_FLAGS, once, in the controlling process (the workers
     inherit it), unless the session runs with XLA's defaults or the user's XLA_FLAGS choose
     the emitters. A jaxlib that does not know the flag aborts at start-up where XLA_FLAGS
     hold it, so a short subprocess tries it first and the session goes without it if that
@@ -52,10 +58,10 @@ def _classic_emitters_for_the_session():
     if (
         os.environ.get("PYTEST_XDIST_WORKER")
         or os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1"
-        or "xla_cpu_use_fusion_emitters" in flags
+        or any(name in flags for name in CPU_OPTIONS)
     ):
         return
-    flags = f"{flags} {CLASSIC_EMITTERS}".strip()
+    flags = " ".join([flags, *CPU_OPTION_FLAGS]).strip()
     probe = subprocess.run(
         [sys.executable, "-c", "import jax; jax.numpy.zeros(1).block_until_ready()"],
         env=dict(os.environ, XLA_FLAGS=flags),
@@ -67,9 +73,6 @@ def _classic_emitters_for_the_session():
 
 
 _classic_emitters_for_the_session()
-
-import granfric  # noqa: E402
-from granfric._compile import TRACING_GC_THRESHOLDS  # noqa: E402
 
 granfric.enable_compilation_cache()
 # The collector runs as under the command line (granfric._compile.tracing_gc): most of the
