@@ -18,9 +18,26 @@ FIGURES = (
 
 
 def test_reproduce_writes_every_figure_and_the_report(tmp_path, monkeypatch, capsys):
+    import matplotlib.colors
+
+    import fitting.cli.figures as figures
+
     monkeypatch.chdir(REPO)  # the README runs it from the repository root
+    made = []
+    fig6 = figures._fig6
+    monkeypatch.setattr(figures, "_fig6", lambda *a: made.append(fig6(*a)) or made[-1])
     out = tmp_path / "out"
     assert main(["reproduce", "--out", str(out), "--quiet"]) == 0
+    # Figure 6, fitted and paper, with the data: each panel's legend names its data only
+    # (the figure's legend below names the model curves), each drawn in its k's curve colour.
+    assert len(made) == 2
+    for ax in made[0].axes + made[1].axes:
+        curves = {line.get_label(): line.get_color() for line in ax.lines if line.get_ls() == "-"}
+        texts = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert texts == ["data, $k$ = 134.7 N/m", "data, $k$ = 1077 N/m"], texts
+        for line in ax.get_legend().legend_handles:
+            k = line.get_label().removeprefix("data, ")
+            assert matplotlib.colors.same_color(line.get_markeredgecolor(), curves[k]), k
     for name in FIGURES:
         for tag in ("_fitted", "_paper"):
             for ext in ("png", "pdf"):

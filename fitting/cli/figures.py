@@ -39,6 +39,10 @@ def parse_formats(text: str) -> tuple[str, ...]:
 
 
 def _fig6(params, data=None):
+    """Figure 6 (amplitude and period against V for four k); ``data``: per panel
+    ("amplitude", "period") a list of (V, value, k) in SI units, drawn as open markers in
+    the colour of the model curve of the nearest k. The figure's own legend, below the
+    panels, names the curves; each panel's legend names only its data."""
     import numpy as np
 
     import granfric as gf
@@ -48,18 +52,23 @@ def _fig6(params, data=None):
     )
     if data:
         amp_ax, period_ax = fig.axes[0], fig.axes[1]
+        k_curves = np.asarray(fig.granfric_data["k"])
         for ax, key, scale in ((amp_ax, "amplitude", 1e6), (period_ax, "period", 1.0)):
-            for x, y, label in data.get(key, ()):
-                ax.plot(
+            handles = []
+            for x, y, k in data.get(key, ()):
+                colour = f"C{int(np.argmin(np.abs(k_curves - k))) % 10}"
+                (line,) = ax.plot(
                     np.asarray(x) * _v_scale(ax),
                     np.asarray(y) * _y_scale(ax, scale),
                     "o",
-                    ms=3,
+                    ms=3.5,
                     mfc="none",
-                    label=label,
+                    mec=colour,
+                    label=f"data, $k$ = {k:g} N/m",
                 )
-            if data.get(key):
-                ax.legend(fontsize=7)
+                handles.append(line)
+            if handles:
+                ax.legend(handles=handles, fontsize=7)
     return fig
 
 

@@ -69,7 +69,7 @@ def _overlays(dataset, result, fitted):
             fig4.append((c.x, c.y, f"data: {Path(c.file).stem}"))
         elif c.kind in ("period_vs_V", "amplitude_vs_V"):
             key = "period" if c.kind == "period_vs_V" else "amplitude"
-            fig6[key].append((c.x, c.y, f"data k = {c.k:g} N/m"))
+            fig6[key].append((c.x, c.y, c.k))
         elif (
             c.kind in ("deflection_series", "position_series", "velocity_series")
             and abs(c.k - 134.7) < 1
