@@ -41,8 +41,9 @@ def parse_formats(text: str) -> tuple[str, ...]:
 def _fig6(params, data=None):
     """Figure 6 (amplitude and period against V for four k); ``data``: per panel
     ("amplitude", "period") a list of (V, value, k) in SI units, drawn as open markers in
-    the colour of the model curve of the nearest k. The figure's own legend, below the
-    panels, names the curves; each panel's legend names only its data."""
+    the colour of the model curve of the same k (within 1 %), or else in a colour no curve
+    has. The figure's own legend, below the panels, names the curves; each panel's legend
+    names only its data."""
     import numpy as np
 
     import granfric as gf
@@ -54,9 +55,13 @@ def _fig6(params, data=None):
         amp_ax, period_ax = fig.axes[0], fig.axes[1]
         k_curves = np.asarray(fig.granfric_data["k"])
         for ax, key, scale in ((amp_ax, "amplitude", 1e6), (period_ax, "period", 1.0)):
-            handles = []
+            handles, spare = [], k_curves.size
             for x, y, k in data.get(key, ()):
-                colour = f"C{int(np.argmin(np.abs(k_curves - k))) % 10}"
+                same = np.flatnonzero(np.abs(k_curves - k) <= 0.01 * k)
+                if same.size:
+                    colour = f"C{same[0] % 10}"
+                else:
+                    colour, spare = f"C{spare % 10}", spare + 1
                 (line,) = ax.plot(
                     np.asarray(x) * _v_scale(ax),
                     np.asarray(y) * _y_scale(ax, scale),
