@@ -152,7 +152,7 @@ def plot_transition_curves(
 
     Returns:
         A ``matplotlib.figure.Figure`` with two axes; ``granfric_data`` holds, per k, the
-        arrays drawn (``V``, ``amplitude``, ``period``) and ``Vc``.
+        arrays drawn (``V``, ``amplitude``, ``period``) and their ``colour``, and ``Vc``.
     """
     from matplotlib.figure import Figure
 
@@ -191,7 +191,9 @@ def plot_transition_curves(
         if np.isfinite(vc):
             ax_amp.plot(vc, amp_i[-1] * 1e6, "o", mfc="white", mec=colours[i], mew=1.5)
             ax_per.plot(vc, per_i[-1], "o", mfc="white", mec=colours[i], mew=1.5)
-        data["curves"].append({"k": k_i, "V": v_i, "amplitude": amp_i, "period": per_i})
+        data["curves"].append(
+            {"k": k_i, "V": v_i, "amplitude": amp_i, "period": per_i, "colour": colours[i]}
+        )
     # A legend entry for the end markers.
     for ax in (ax_amp, ax_per):
         ax.plot([], [], "o", mfc="white", mec="black", mew=1.5, label="$V_c$ (stick-slip ends)")

@@ -53,14 +53,14 @@ def _fig6(params, data=None):
     )
     if data:
         amp_ax, period_ax = fig.axes[0], fig.axes[1]
-        k_curves = np.asarray(fig.granfric_data["k"])
+        curves = fig.granfric_data["curves"]
         for ax, key, scale in ((amp_ax, "amplitude", 1e6), (period_ax, "period", 1.0)):
-            handles, spare = [], k_curves.size
+            handles, spare = [], len(curves)
             for x, y, k in data.get(key, ()):
-                same = np.flatnonzero(np.abs(k_curves - k) <= 0.01 * k)
-                if same.size:
-                    colour = f"C{same[0] % 10}"
-                else:
+                same = [c["colour"] for c in curves if abs(c["k"] - k) <= 0.01 * k]
+                if same:
+                    colour = same[0]
+                else:  # past the curves' colours in matplotlib's cycle
                     colour, spare = f"C{spare % 10}", spare + 1
                 (line,) = ax.plot(
                     np.asarray(x) * _v_scale(ax),
