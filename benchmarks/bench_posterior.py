@@ -1,5 +1,5 @@
 """Posterior benchmark (run: python benchmarks/bench_posterior.py [--chains 4 --samples 500]
-[--recording]).
+[--recording] [--xla-flag [--repeats N]]).
 
 Whole process: ``granfric fit DATASET --posterior --chains 4 --samples 500 --warmup 500
 --json`` in a subprocess (import, load, compile, least-squares fit, warmup, sampling,
@@ -12,6 +12,12 @@ posterior costs (compiled, forward mode, one position), how many leapfrog steps 
 takes (mean over all draws) and where the time goes (fit, compiling the one sampler
 program, warmup, sampling), from the report's ``posterior.timings``. The chains run in two
 groups, one per CPU core (docs/fitting.md, "Posterior sampling").
+
+``--xla-flag``: the same command in fresh processes without the compilation cache
+(``GRANFRIC_NO_CACHE=1``), ``--repeats`` times each way, alternating: as the command line
+runs a posterior (with the loop kernels of ``granfric.configure_xla_cpu``,
+``fitting.cli.use_loop_kernels``), and with XLA's default loop threshold (1 KiB) pinned in
+``XLA_FLAGS``; it prints each run's time split, the medians and their ratios.
 
 ``--recording``: the event posterior on a real recording instead, ``granfric fit
 data/colas2019 --events --random-F0 --curve k168_V1100.csv.gz --max-events 4 --posterior
@@ -82,6 +88,12 @@ def main():
     ap.add_argument("--samples", type=int, default=500)
     ap.add_argument("--warmup", type=int, default=500)
     ap.add_argument("--recording", action="store_true", help="the event posterior on k168_V1100")
+    ap.add_argument(
+        "--xla-flag",
+        action="store_true",
+        help="compare the command line's loop kernels with XLA's default, alternating",
+    )
+    ap.add_argument("--repeats", type=int, default=2, help="runs each way (--xla-flag)")
     args = ap.parse_args()
     exe = Path(sys.executable).with_name("granfric")
     print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
@@ -98,6 +110,8 @@ def main():
             what = "granfric fit --posterior"
         cmd += ["--chains", str(args.chains), "--samples", str(args.samples)]
         cmd += ["--warmup", str(args.warmup)]
+        if args.xla_flag:
+            return compare_loop_kernels(cmd, what, args)
         t = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
         elapsed = time.perf_counter() - t
@@ -147,6 +161,57 @@ def main():
         )
     if proc.stderr.strip():
         print("stderr of the run:\n" + proc.stderr.strip())
+
+
+def compare_loop_kernels(cmd, what, args):
+    """``--xla-flag``: the command as the command line runs it (loop kernels) and with XLA's
+    default loop threshold pinned, alternating, each in a fresh process with no cache."""
+    sys.path.insert(0, str(ROOT))
+    from granfric._compile import XLA_CPU_FLAG
+
+    default = XLA_CPU_FLAG.replace(XLA_CPU_FLAG.rsplit("=", 1)[1], "1024")  # XLA's own
+    modes = {"loop kernels": {}, "XLA default": {"XLA_FLAGS": default}}
+    rows = {m: [] for m in modes}
+    print(f"{what}, {args.chains} chains x {args.samples} draws (warmup {args.warmup})")
+    print(f"  XLA default: XLA_FLAGS={default}")
+    for i in range(args.repeats):
+        for mode, extra in modes.items():
+            env = dict(os.environ, GRANFRIC_NO_CACHE="1")
+            env.pop("XLA_FLAGS", None)
+            env.update(extra)
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
+            elapsed = time.perf_counter() - t
+            tm = json.loads(proc.stdout)["posterior"]["timings"]
+            assert tm["xla_loop_kernels"] == (not extra), (mode, tm["xla_loop_kernels"])
+            row = dict(
+                whole=elapsed,
+                compile=tm["compile_s"],
+                warmup=tm["warmup_s"],
+                sampling=tm["sampling_s"],
+                leapfrog_ms=1e3 * tm["leapfrog_step_s"],
+                per_draw=tm["leapfrog_per_draw"],
+            )
+            rows[mode].append(row)
+            print(
+                f"  run {i + 1} {mode:<12}: whole process {elapsed:6.1f} s, compiling the "
+                f"sampler {row['compile']:5.1f} s, warmup {row['warmup']:6.1f} s, sampling "
+                f"{row['sampling']:6.1f} s, leapfrog step {row['leapfrog_ms']:5.1f} ms "
+                f"({row['per_draw']:.1f} per draw); load {os.getloadavg()[0]:.1f}"
+            )
+    med = {m: {k: float(np.median([r[k] for r in rs])) for k in rs[0]} for m, rs in rows.items()}
+    a, b = med["loop kernels"], med["XLA default"]
+    for key, label in (
+        ("whole", "whole process (s)"),
+        ("compile", "compiling the sampler (s)"),
+        ("warmup", "warmup (s)"),
+        ("sampling", "sampling (s)"),
+        ("leapfrog_ms", "leapfrog step (ms)"),
+    ):
+        print(
+            f"  median {label:<26} loop kernels {a[key]:7.1f}   XLA default {b[key]:7.1f}"
+            f"   ratio {a[key] / b[key]:.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -590,6 +590,7 @@ class _ChainRun:
             warmup_s=self.warmup_s,
             sampling_s=self.sampling_s,
             total_s=time.monotonic() - t_begin,
+            xla_loop_kernels=gf_compile.xla_cpu_configured(),
         )
 
 

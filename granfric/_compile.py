@@ -19,8 +19,8 @@ initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
 
 One setting cannot go through ``compiler_options``: the size below which XLA:CPU compiles
 a while loop into one kernel, a map-valued debug option that JAX passes only from
-``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (notebooks/05 calls it),
-before JAX starts its backend.
+``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (notebooks/05 calls it, and
+the command line does for posterior sampling), before JAX starts its backend.
 """
 
 from __future__ import annotations
@@ -131,6 +131,12 @@ def _backend_started() -> bool:
         return False
 
 
+def xla_cpu_configured() -> bool:
+    """Whether ``XLA_FLAGS`` hold the flag of :func:`configure_xla_cpu` (XLA reads it when JAX
+    starts its backend, and :func:`configure_xla_cpu` adds it only before that)."""
+    return XLA_CPU_FLAG in os.environ.get("XLA_FLAGS", "").split()
+
+
 def configure_xla_cpu() -> bool:
     """Let XLA:CPU compile granfric's solver loops into single kernels (opt-in, global).
 
@@ -144,10 +150,11 @@ def configure_xla_cpu() -> bool:
     bit for bit for the gradient and the event model), and their first calls 0.93–1.02
     (``python benchmarks/bench_compile.py --xla-flag``); a NUTS leapfrog step of the event
     posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md). It pays
-    where running dominates (sampling, long fits); where compiling does it can cost: the
-    test suite, mostly compilation, took 685 and 687 s with it against 560 and 642 s
-    without, fresh clones run one after another, so neither the suite nor the command line
-    uses it.
+    where running dominates: ``granfric fit --posterior`` sets it (a leapfrog step took 0.33
+    of the time, the whole process 0.48: ``python benchmarks/bench_posterior.py
+    --xla-flag``). The test suite, mostly compilation, runs without it, as the library does
+    by default (it took 685 and 687 s with it against 560 and 642 s without, fresh clones
+    run one after another, and 530 against 535 s in a later pair).
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make
@@ -166,7 +173,7 @@ def configure_xla_cpu() -> bool:
     if os.environ.get("GRANFRIC_XLA_DEFAULTS") == "1":
         return False
     flags = os.environ.get("XLA_FLAGS", "")
-    if XLA_CPU_FLAG in flags.split():
+    if xla_cpu_configured():
         return True
     if "xla_backend_extra_options" in flags:
         return False  # the user's own extra options win

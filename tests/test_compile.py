@@ -163,6 +163,34 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
     assert after[1:] == ["False --xla_backend_extra_options=a=1", "False ''"]
 
 
+def test_the_program_s_posterior_runs_set_the_loop_kernels_and_nothing_else_does():
+    """``granfric fit --posterior`` (``main()``, as the program calls it) puts the flag into
+    XLA_FLAGS before JAX starts its backend, where its sampling is compiled; ``main(argv)``
+    called from Python, a fit without ``--posterior``, and a process whose backend has
+    started (where the flag could no longer take effect) are left without it. Each run stops
+    at its bad ``--chains`` (exit 2), after the setting is made."""
+
+    def runs(start_backend):
+        code = f"""
+            import jax, os, sys
+            from fitting.cli import main
+            def run(*argv, program=True):
+                sys.argv = ["granfric", *argv]
+                rc = main() if program else main(list(argv))
+                print(rc, {XLA_CPU_FLAG!r} in os.environ.get("XLA_FLAGS", "").split())
+            bad = ["fit", "no-such-dataset", "--chains", "0"]
+            run(*bad, "--posterior", program=False)
+            run(*bad)
+            if {start_backend}:
+                jax.numpy.zeros(1).block_until_ready()
+            run(*bad, "--posterior")
+        """
+        return _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()
+
+    assert runs(start_backend=False) == ["2 False", "2 False", "2 True"]
+    assert runs(start_backend=True) == ["2 False", "2 False", "2 False"]
+
+
 def test_small_loop_kernels_change_no_result():
     """With the flag (a fresh process that calls configure_xla_cpu) a jit of the cycle has
     its solver loops compiled into single kernels, and gives the cycle of this process

@@ -77,17 +77,39 @@ def use_all_cpu_cores() -> None:
             )
 
 
+def use_loop_kernels() -> None:
+    """Let XLA:CPU compile the solvers' loops into single kernels
+    (``granfric.configure_xla_cpu``) for a posterior run of the ``granfric`` program:
+    sampling is running-bound, and there a leapfrog step took 0.33 of the time and the
+    whole process 0.48 of it (``python benchmarks/bench_posterior.py --xla-flag``).
+
+    Only where JAX has not started its backend (the setting is read then, and applies to
+    the whole process); ``GRANFRIC_XLA_DEFAULTS=1`` and ``XLA_FLAGS`` holding XLA's extra
+    options of the user's own leave it off (``configure_xla_cpu``).
+    """
+    from granfric._compile import _backend_started, configure_xla_cpu
+
+    if not _backend_started():
+        configure_xla_cpu()
+
+
 #: Commands that compile nothing, so they need neither JAX nor the compilation cache.
 _NO_COMPILATION = frozenset({"events"})
 
 
 def main(argv=None) -> int:
+    """The ``granfric`` program: ``argv`` defaults to ``sys.argv[1:]``. Called so (as the
+    program is), a posterior run also sets XLA's loop kernels for its process
+    (``use_loop_kernels``); called with ``argv`` from Python, it leaves the XLA settings of
+    the caller's process as they are, besides the CPU devices below."""
+    program = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        if argv and (
-            argv[0] in ("sweep", "phase-diagram") or (argv[0] == "fit" and "--posterior" in argv)
-        ):
+        posterior = bool(argv) and argv[0] == "fit" and "--posterior" in argv
+        if argv and (argv[0] in ("sweep", "phase-diagram") or posterior):
             use_all_cpu_cores()  # sweeps shard points, posterior sampling shards chains
+        if posterior and program:
+            use_loop_kernels()
         if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
             from ._distributed import initialize_from_argv
 
