@@ -1,4 +1,5 @@
-"""Event-fit benchmark (run: python benchmarks/bench_event_fit.py [--events N]).
+"""Event-fit benchmark (run: python benchmarks/bench_event_fit.py [--events N]
+[--xla-flag [--repeats N] [--dataset DIR]]).
 
 Whole process, as a user runs it: ``granfric fit DATASET --events --json`` in a subprocess
 (import, load, catalogue, compile, fit, uncertainty) on a dataset of two synthetic
@@ -6,6 +7,14 @@ recordings of N/2 random-threshold slips each (tests/recordings.py, the independ
 generator; noise 1e-3 M g, spikes), at two drive speeds of the k = 168 N/m Colas rig.
 Requirement: <= 120 s for about 400 events. Also prints the recovered parameters against
 the true ones.
+
+``--xla-flag``: ``granfric fit DATASET --events --json`` (default: the real recordings of
+data/colas2019) in fresh processes without the compilation cache, ``--repeats`` times each
+way, alternating: as the command line runs an event fit (with the loop kernels of
+``granfric.configure_xla_cpu``, ``fitting.cli.use_loop_kernels``) and with XLA's default
+loop threshold (1 KiB) pinned in ``XLA_FLAGS``. It prints each run's whole-process time,
+the medians, their ratio and the largest relative difference of the fitted α, b, F0
+between the two.
 """
 
 from __future__ import annotations
@@ -69,7 +78,12 @@ def make_dataset(directory: Path, n_events: int) -> np.ndarray:
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--events", type=int, default=400)
+    parser.add_argument("--xla-flag", action="store_true", help="loop kernels vs XLA's default")
+    parser.add_argument("--repeats", type=int, default=2, help="runs each way (--xla-flag)")
+    parser.add_argument("--dataset", default=str(ROOT / "data/colas2019"), help="(--xla-flag)")
     args = parser.parse_args()
+    if args.xla_flag:
+        return compare_loop_kernels(Path(args.dataset), args.repeats)
     print(f"load average at start: {os.getloadavg()}")
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp)
@@ -100,6 +114,40 @@ def main():
         f"sd {th['F1_sd']:.5f} ± {th['F1_sd_stderr']:.5f} (drawn {drawn.std(ddof=1):.5f})"
     )
     print(f"load average at end: {os.getloadavg()}")
+
+
+def compare_loop_kernels(dataset: Path, repeats: int):
+    """``--xla-flag`` (module docstring)."""
+    sys.path.insert(0, str(ROOT))
+    from granfric._compile import XLA_CPU_FLAG
+
+    default = XLA_CPU_FLAG.replace(XLA_CPU_FLAG.rsplit("=", 1)[1], "1024")  # XLA's own
+    modes = {"loop kernels": {}, "XLA default": {"XLA_FLAGS": default}}
+    exe = Path(sys.executable).with_name("granfric")
+    cmd = [str(exe), "fit", str(dataset), "--events", "--json", "--quiet"]
+    print(f"{' '.join(cmd[1:])}; XLA default: XLA_FLAGS={default}")
+    times = {m: [] for m in modes}
+    params = {m: [] for m in modes}
+    for i in range(repeats):
+        for mode, extra in modes.items():
+            env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",)}
+            env.update(GRANFRIC_NO_CACHE="1", PYTHONPATH=str(ROOT), **extra)
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+            times[mode].append(time.perf_counter() - t)
+            out = json.loads(proc.stdout)
+            params[mode].append([out["params"][n] for n in ("alpha", "b", "F0")])
+            print(
+                f"  run {i + 1} {mode:<12}: whole process {times[mode][-1]:6.1f} s "
+                f"({out['n_events']} events, {out['iterations']} iterations); "
+                f"load {os.getloadavg()[0]:.1f}"
+            )
+    a, b = (float(np.median(times[m])) for m in modes)
+    p = {m: np.asarray(v) for m, v in params.items()}
+    rel = np.max(np.abs(p["loop kernels"] - p["XLA default"]) / np.abs(p["XLA default"]))
+    print(f"  median whole process: loop kernels {a:.1f} s, XLA default {b:.1f} s", end="")
+    print(f", ratio {a / b:.2f}")
+    print(f"  largest relative difference of alpha, b, F0 between the two: {rel:.1e}")
 
 
 if __name__ == "__main__":

@@ -163,14 +163,14 @@ def test_configure_xla_cpu_before_and_after_the_backend_starts():
     assert after[1:] == ["False --xla_backend_extra_options=a=1", "False ''"]
 
 
-def test_the_program_s_posterior_runs_set_the_loop_kernels_and_nothing_else_does():
-    """``granfric fit --posterior`` (``main()``, as the program calls it) puts the flag into
-    XLA_FLAGS before JAX starts its backend, where its sampling is compiled; ``main(argv)``
-    called from Python, a fit without ``--posterior``, and a process whose backend has
-    started (where the flag could no longer take effect) are left without it. Each run stops
-    at its bad ``--chains`` (exit 2), after the setting is made."""
+def test_the_program_s_posterior_runs_and_event_fits_set_the_loop_kernels_and_no_other():
+    """``granfric fit --posterior`` and ``granfric fit --events`` (``main()``, as the
+    program calls it) put the flag into XLA_FLAGS before JAX starts its backend;
+    ``main(argv)`` called from Python, a fit of curves, and a process whose backend has
+    started (where the flag could no longer take effect) are left without it. Each run
+    stops at a bad ``--chains`` or a missing dataset (exit 2), after the setting is made."""
 
-    def runs(start_backend):
+    def runs(last, start_backend=False):
         code = f"""
             import jax, os, sys
             from fitting.cli import main
@@ -180,15 +180,18 @@ def test_the_program_s_posterior_runs_set_the_loop_kernels_and_nothing_else_does
                 print(rc, {XLA_CPU_FLAG!r} in os.environ.get("XLA_FLAGS", "").split())
             bad = ["fit", "no-such-dataset", "--chains", "0"]
             run(*bad, "--posterior", program=False)
+            run(*bad, "--events", program=False)
             run(*bad)
             if {start_backend}:
                 jax.numpy.zeros(1).block_until_ready()
-            run(*bad, "--posterior")
+            run(*bad, {last!r})
         """
         return _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()
 
-    assert runs(start_backend=False) == ["2 False", "2 False", "2 True"]
-    assert runs(start_backend=True) == ["2 False", "2 False", "2 False"]
+    left = ["2 False"] * 3
+    assert runs("--posterior") == [*left, "2 True"]
+    assert runs("--events") == [*left, "2 True"]
+    assert runs("--posterior", start_backend=True) == [*left, "2 False"]
 
 
 def test_small_loop_kernels_change_no_result():

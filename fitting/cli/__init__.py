@@ -79,9 +79,12 @@ def use_all_cpu_cores() -> None:
 
 def use_loop_kernels() -> None:
     """Let XLA:CPU compile the solvers' loops into single kernels
-    (``granfric.configure_xla_cpu``) for a posterior run of the ``granfric`` program:
-    sampling is running-bound, and there a leapfrog step took 0.33 of the time and the
-    whole process 0.48 of it (``python benchmarks/bench_posterior.py --xla-flag``).
+    (``granfric.configure_xla_cpu``) for the ``granfric`` program's runs that are
+    running-bound: posterior sampling (``fit --posterior``: a leapfrog step took 0.33 of the
+    time and the whole process 0.48, ``python benchmarks/bench_posterior.py --xla-flag``)
+    and event fits (``fit --events``: the 410 slips of data/colas2019 in 0.51 of the time,
+    ``python benchmarks/bench_event_fit.py --xla-flag``). A least-squares fit of curves,
+    mostly compiling, took as long either way, and is left with XLA's defaults.
 
     Only where JAX has not started its backend (the setting is read then, and applies to
     the whole process); ``GRANFRIC_XLA_DEFAULTS=1`` and ``XLA_FLAGS`` holding XLA's extra
@@ -108,7 +111,7 @@ def main(argv=None) -> int:
         posterior = bool(argv) and argv[0] == "fit" and "--posterior" in argv
         if argv and (argv[0] in ("sweep", "phase-diagram") or posterior):
             use_all_cpu_cores()  # sweeps shard points, posterior sampling shards chains
-        if posterior and program:
+        if program and (posterior or (argv[0] == "fit" and "--events" in argv)):
             use_loop_kernels()
         if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
             from ._distributed import initialize_from_argv
