@@ -20,7 +20,7 @@ initialised before a user's or the command line's ``XLA_FLAGS`` take effect.
 One setting cannot go through ``compiler_options``: the size below which XLA:CPU compiles
 a while loop into one kernel, a map-valued debug option that JAX passes only from
 ``XLA_FLAGS``. :func:`configure_xla_cpu` puts it there, opt-in (notebooks/05 calls it, and
-the command line does for posterior sampling), before JAX starts its backend.
+the command line does for posterior sampling and event fits), before JAX starts its backend.
 """
 
 from __future__ import annotations
@@ -152,9 +152,11 @@ def configure_xla_cpu() -> bool:
     posterior of notebooks/05 took 4.0 ms against 6.9 (docs/architecture.md). It pays
     where running dominates: ``granfric fit --posterior`` sets it (a leapfrog step took 0.33
     of the time, the whole process 0.48: ``python benchmarks/bench_posterior.py
-    --xla-flag``). The test suite, mostly compilation, runs without it, as the library does
-    by default (it took 685 and 687 s with it against 560 and 642 s without, fresh clones
-    run one after another, and 530 against 535 s in a later pair).
+    --xla-flag``), and so does ``granfric fit --events`` (0.51 of the time on the 410 slips
+    of data/colas2019: ``python benchmarks/bench_event_fit.py --xla-flag``). The test
+    suite, mostly compilation, runs without it, as the library does by default (it took
+    685 and 687 s with it against 560 and 642 s without, fresh clones run one after
+    another, and 530 against 535 s in a later pair).
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make
