@@ -168,7 +168,8 @@ def test_the_program_s_posterior_runs_and_event_fits_set_the_loop_kernels_and_no
     program calls it) put the flag into XLA_FLAGS before JAX starts its backend;
     ``main(argv)`` called from Python, a fit of curves, and a process whose backend has
     started (where the flag could no longer take effect) are left without it. Each run
-    stops at a bad ``--chains`` or a missing dataset (exit 2), after the setting is made."""
+    stops at a bad ``--chains`` or a missing dataset (exit 2), after the setting is made; the
+    program without arguments says how to call it (exit 2) and sets nothing."""
 
     def runs(last, start_backend=False):
         code = f"""
@@ -179,6 +180,7 @@ def test_the_program_s_posterior_runs_and_event_fits_set_the_loop_kernels_and_no
                 rc = main() if program else main(list(argv))
                 print(rc, {XLA_CPU_FLAG!r} in os.environ.get("XLA_FLAGS", "").split())
             bad = ["fit", "no-such-dataset", "--chains", "0"]
+            run()
             run(*bad, "--posterior", program=False)
             run(*bad, "--events", program=False)
             run(*bad)
@@ -188,7 +190,7 @@ def test_the_program_s_posterior_runs_and_event_fits_set_the_loop_kernels_and_no
         """
         return _python(code, XLA_FLAGS=None, GRANFRIC_XLA_DEFAULTS=None).splitlines()
 
-    left = ["2 False"] * 3
+    left = ["2 False"] * 4
     assert runs("--posterior") == [*left, "2 True"]
     assert runs("--events") == [*left, "2 True"]
     assert runs("--posterior", start_backend=True) == [*left, "2 False"]

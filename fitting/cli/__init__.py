@@ -102,16 +102,17 @@ _NO_COMPILATION = frozenset({"events"})
 
 def main(argv=None) -> int:
     """The ``granfric`` program: ``argv`` defaults to ``sys.argv[1:]``. Called so (as the
-    program is), a posterior run also sets XLA's loop kernels for its process
-    (``use_loop_kernels``); called with ``argv`` from Python, it leaves the XLA settings of
+    program is), a posterior run or an event fit also sets XLA's loop kernels for its
+    process (``use_loop_kernels``); called with ``argv`` from Python, it leaves the XLA settings of
     the caller's process as they are, besides the CPU devices below."""
     program = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        posterior = bool(argv) and argv[0] == "fit" and "--posterior" in argv
+        fit = bool(argv) and argv[0] == "fit"
+        posterior = fit and "--posterior" in argv
         if argv and (argv[0] in ("sweep", "phase-diagram") or posterior):
             use_all_cpu_cores()  # sweeps shard points, posterior sampling shards chains
-        if program and (posterior or (argv[0] == "fit" and "--events" in argv)):
+        if program and (posterior or (fit and "--events" in argv)):
             use_loop_kernels()
         if argv and argv[0] == "sweep":  # before granfric is imported (see _distributed)
             from ._distributed import initialize_from_argv
