@@ -119,9 +119,8 @@ def main():
 def compare_loop_kernels(dataset: Path, repeats: int):
     """``--xla-flag`` (module docstring)."""
     sys.path.insert(0, str(ROOT))
-    from granfric._compile import XLA_CPU_FLAG
+    from granfric._compile import XLA_DEFAULT_LOOP_FLAG as default
 
-    default = XLA_CPU_FLAG.replace(XLA_CPU_FLAG.rsplit("=", 1)[1], "1024")  # XLA's own
     modes = {"loop kernels": {}, "XLA default": {"XLA_FLAGS": default}}
     exe = Path(sys.executable).with_name("granfric")
     cmd = [str(exe), "fit", str(dataset), "--events", "--json", "--quiet"]
@@ -130,8 +129,9 @@ def compare_loop_kernels(dataset: Path, repeats: int):
     params = {m: [] for m in modes}
     for i in range(repeats):
         for mode, extra in modes.items():
-            env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS",)}
-            env.update(GRANFRIC_NO_CACHE="1", PYTHONPATH=str(ROOT), **extra)
+            env = dict(os.environ, GRANFRIC_NO_CACHE="1", PYTHONPATH=str(ROOT))
+            env.pop("XLA_FLAGS", None)
+            env.update(extra)
             t = time.perf_counter()
             proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
             times[mode].append(time.perf_counter() - t)

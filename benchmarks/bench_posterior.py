@@ -167,9 +167,8 @@ def compare_loop_kernels(cmd, what, args):
     """``--xla-flag``: the command as the command line runs it (loop kernels) and with XLA's
     default loop threshold pinned, alternating, each in a fresh process with no cache."""
     sys.path.insert(0, str(ROOT))
-    from granfric._compile import XLA_CPU_FLAG
+    from granfric._compile import XLA_DEFAULT_LOOP_FLAG as default
 
-    default = XLA_CPU_FLAG.replace(XLA_CPU_FLAG.rsplit("=", 1)[1], "1024")  # XLA's own
     modes = {"loop kernels": {}, "XLA default": {"XLA_FLAGS": default}}
     rows = {m: [] for m in modes}
     print(f"{what}, {args.chains} chains x {args.samples} draws (warmup {args.warmup})")

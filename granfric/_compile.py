@@ -114,10 +114,13 @@ def filter_jit(fun=None, **kwargs):
 #: XLA:CPU compiles a while loop whose iteration touches at most this many bytes into one
 #: kernel (its ``SmallWhileLoopHoistingPass``; XLA's default 1024). See ``configure_xla_cpu``.
 SMALL_LOOP_BYTES = 1 << 24
+_SMALL_LOOP_OPTION = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold="
 #: The ``XLA_FLAGS`` entry of :func:`configure_xla_cpu`.
-XLA_CPU_FLAG = (
-    f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={SMALL_LOOP_BYTES}"
-)
+XLA_CPU_FLAG = f"{_SMALL_LOOP_OPTION}{SMALL_LOOP_BYTES}"
+#: The same entry at XLA's own threshold (1 KiB): a process started with it keeps XLA's
+#: default, where the command line would set ``XLA_CPU_FLAG`` (the user's extra options win
+#: in :func:`configure_xla_cpu`); the benchmarks' ``--xla-flag`` modes compare the two.
+XLA_DEFAULT_LOOP_FLAG = f"{_SMALL_LOOP_OPTION}{1 << 10}"
 
 
 def _backend_started() -> bool:

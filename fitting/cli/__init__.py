@@ -103,8 +103,8 @@ _NO_COMPILATION = frozenset({"events"})
 def main(argv=None) -> int:
     """The ``granfric`` program: ``argv`` defaults to ``sys.argv[1:]``. Called so (as the
     program is), a posterior run or an event fit also sets XLA's loop kernels for its
-    process (``use_loop_kernels``); called with ``argv`` from Python, it leaves the XLA settings of
-    the caller's process as they are, besides the CPU devices below."""
+    process (``use_loop_kernels``); called with ``argv`` from Python, it leaves the XLA
+    settings of the caller's process as they are, besides the CPU devices below."""
     program = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
