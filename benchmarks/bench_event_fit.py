@@ -1,5 +1,5 @@
 """Event-fit benchmark (run: python benchmarks/bench_event_fit.py [--events N]
-[--xla-flag [--repeats N] [--dataset DIR]]).
+[--xla-flag | --warm] [--repeats N] [--dataset DIR]).
 
 Whole process, as a user runs it: ``granfric fit DATASET --events --json`` in a subprocess
 (import, load, catalogue, compile, fit, uncertainty) on a dataset of two synthetic
@@ -15,6 +15,15 @@ way, alternating: as the command line runs an event fit (with the loop kernels o
 loop threshold (1 KiB) pinned in ``XLA_FLAGS``. It prints each run's whole-process time,
 the medians, their ratio and the largest relative difference of the fitted α, b, F0
 between the two.
+
+``--warm``: ``granfric fit DATASET --events --curve k168_V1100.csv.gz --max-events 4 --json``
+(default DATASET: data/colas2019; 4 real slips, where start-up is most of the run) in fresh
+processes: without the compilation cache, then with an empty one (cold), then ``--repeats``
+times each way, alternating, warm with the whole cache (the executables and the event
+model's serialized trace, ``fitting._event_fit._model_program``: neither traced nor
+compiled) and warm with the executables only (the serialized traces deleted before the
+run: traced again, as before the model's trace was kept). It prints each run's time, the
+medians, their ratio and whether every run fitted the same parameters bit for bit.
 """
 
 from __future__ import annotations
@@ -79,11 +88,16 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--events", type=int, default=400)
     parser.add_argument("--xla-flag", action="store_true", help="loop kernels vs XLA's default")
-    parser.add_argument("--repeats", type=int, default=2, help="runs each way (--xla-flag)")
-    parser.add_argument("--dataset", default=str(ROOT / "data/colas2019"), help="(--xla-flag)")
+    parser.add_argument("--warm", action="store_true", help="warm start with/without traces")
+    parser.add_argument("--repeats", type=int, default=2, help="runs each way (--xla-flag, --warm)")
+    parser.add_argument(
+        "--dataset", default=str(ROOT / "data/colas2019"), help="(--xla-flag, --warm)"
+    )
     args = parser.parse_args()
     if args.xla_flag:
         return compare_loop_kernels(Path(args.dataset), args.repeats)
+    if args.warm:
+        return compare_warm_starts(Path(args.dataset), args.repeats)
     print(f"load average at start: {os.getloadavg()}")
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp)
@@ -148,6 +162,45 @@ def compare_loop_kernels(dataset: Path, repeats: int):
     print(f"  median whole process: loop kernels {a:.1f} s, XLA default {b:.1f} s", end="")
     print(f", ratio {a / b:.2f}")
     print(f"  largest relative difference of alpha, b, F0 between the two: {rel:.1e}")
+
+
+def compare_warm_starts(dataset: Path, repeats: int):
+    """``--warm`` (module docstring)."""
+    import shutil
+
+    exe = Path(sys.executable).with_name("granfric")
+    cmd = [str(exe), "fit", str(dataset), "--events", "--curve", "k168_V1100.csv.gz"]
+    cmd += ["--max-events", "4", "--json", "--quiet"]
+    print(" ".join(cmd[1:]))
+    print(f"load average at start: {os.getloadavg()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "cache"
+
+        def run(label, **env_extra):
+            env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+            env.update(PYTHONPATH=str(ROOT), **env_extra)
+            t = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+            elapsed = time.perf_counter() - t
+            out = json.loads(proc.stdout)
+            print(f"  {label:<32}: {elapsed:6.2f} s; load {os.getloadavg()[0]:.1f}")
+            return elapsed, [out["params"][n] for n in ("alpha", "b", "F0")]
+
+        fitted = [run("no cache", GRANFRIC_NO_CACHE="1")[1]]
+        fitted.append(run("cold (empty cache)", GRANFRIC_CACHE_DIR=str(cache))[1])
+        times = {"whole cache": [], "executables only": []}
+        for i in range(repeats):
+            for mode in times:
+                if mode == "executables only":
+                    shutil.rmtree(cache / "exported", ignore_errors=True)
+                elapsed, params = run(f"run {i + 1} warm, {mode}", GRANFRIC_CACHE_DIR=str(cache))
+                times[mode].append(elapsed)
+                fitted.append(params)
+    a, b = (float(np.median(v)) for v in times.values())
+    print(f"  median warm: whole cache {a:.2f} s, executables only {b:.2f} s, ratio {a / b:.2f}")
+    same = all(p == fitted[0] for p in fitted)
+    print(f"  every run fitted the same alpha, b, F0 bit for bit: {same}")
+    print(f"load average at end: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

@@ -45,9 +45,12 @@ subtracted), each with its standard error.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import functools
 import math
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 
@@ -57,7 +60,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import granfric as gf
+from granfric import _cache as gf_cache
 from granfric import _compile as gf_compile
+from granfric import _exported as gf_exported
 from granfric._checks import each_point, status_reported_checks
 from granfric._exact import SolverOptions
 from granfric._random_threshold import _threshold_slip_force
@@ -382,15 +387,11 @@ class EventProblem:
         every slip at full width, vmapped or one after another: ``_build``)."""
         if vmap_events is None:
             vmap_events = self._fit_vmapped
-        return _evaluate(
-            jnp.asarray(theta),
-            jnp.asarray(float(scale)),
-            *self._data(a, tau),
-            free=self.free,
-            random_F0=self.random_F0,
-            vmap_events=vmap_events,
-            groups=groups,
+        args = (jnp.asarray(theta), jnp.asarray(float(scale)), *self._data(a, tau))
+        statics = dict(
+            free=self.free, random_F0=self.random_F0, vmap_events=vmap_events, groups=groups
         )
+        return _model_program(args, statics)(*args)
 
     def residuals(self, theta, scale=math.inf):
         r, _, _, ok, _, _ = self.evaluate(theta, scale)
@@ -425,6 +426,45 @@ class EventProblem:
             F_onset=F0_i + F1_i,
             t_onset=self.t_onset0 + self.shift_max * np.tanh(e[:, 1]),
         )
+
+
+#: The event model's programs loaded from the cache's serialized traces in this process
+#: (``_model_program``), most recently used last.
+_PROGRAMS: collections.OrderedDict = collections.OrderedDict()
+_PROGRAMS_MAX = 16
+_PROGRAMS_LOCK = threading.Lock()
+
+
+def _model_program(args, statics):
+    """The event model (``_evaluate`` at the least-squares fit's tolerances, ``statics``:
+    free, random_F0, vmap_events, groups) as a function of ``args`` (θ, Huber scale, then
+    ``EventProblem._data``).
+
+    With the compilation cache on (``granfric.enable_compilation_cache``, as the command
+    line has it), its trace is kept on disk too (``granfric._exported``): a later process
+    with the same layout and shapes neither traces nor compiles it. Tracing the model
+    through the slip solver and its forward-mode Jacobian took most of a warm
+    ``granfric fit --events`` (``python benchmarks/bench_event_fit.py --warm``). A program
+    loaded once is kept for the process (up to ``_PROGRAMS_MAX`` of them), as jit keeps
+    its traces of ``_evaluate``; with the cache off that is ``_evaluate`` itself."""
+    if gf_cache.active_cache_dir() is None:
+        return functools.partial(_evaluate, **statics)
+    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in jax.tree.leaves(args))
+    key = repr((sorted(statics.items()), jax.tree.structure(args), shapes))
+    memo = (str(gf_cache.active_cache_dir()), key)
+    with _PROGRAMS_LOCK:
+        program = _PROGRAMS.get(memo)
+        if program is not None:
+            _PROGRAMS.move_to_end(memo)
+            return program
+    program = gf_exported.exported_jit(
+        functools.partial(_evaluate.__wrapped__, **statics), args, key, "event-model"
+    )
+    with _PROGRAMS_LOCK:
+        _PROGRAMS[memo] = program
+        while len(_PROGRAMS) > _PROGRAMS_MAX:
+            _PROGRAMS.popitem(last=False)
+    return program
 
 
 @gf_compile.jit(static_argnames=("free", "slide_on", "random_F0", "vmap_events", "groups"))

@@ -246,3 +246,37 @@ def test_a_trial_step_the_solver_refuses_is_rejected(recording, result, monkeypa
     theta, converged, steps = _lm(problem, problem.theta0, math.inf, 4, None)
     assert steps == 4 and not converged
     assert np.array_equal(theta, problem.theta0)
+
+
+def test_a_process_loads_the_stored_event_model_which_is_the_traced_one(
+    recording, result, monkeypatch
+):
+    """With the compilation cache on (as in this session, conftest.py), the event model's
+    trace is kept beside it (``fitting._event_fit._model_program``, written by the fixture's
+    fit): a process that has not loaded it yet (its loaded programs cleared here) evaluates
+    the fixture's problem without tracing the slip model or exporting anything, and the
+    stored program gives what ``_evaluate`` traced afresh gives (the cache off), bit for
+    bit: the same program, compiled by the same XLA."""
+    import collections
+
+    import jax
+
+    import fitting._event_fit as event_fit
+    from granfric import _cache
+
+    def traced(*args, **kwargs):
+        raise AssertionError("traced again although the model's trace is stored")
+
+    assert _cache.active_cache_dir() is not None
+    rec = dict(t=recording["t"], F=recording["F"], **RIG)
+    monkeypatch.setattr(event_fit, "_PROGRAMS", collections.OrderedDict())
+    monkeypatch.setattr(event_fit, "_threshold_slip_force", traced)
+    monkeypatch.setattr(jax.export, "export", traced)
+    problem = fitting.EventProblem([rec], [recording["events"]])
+    loaded = problem.evaluate(result.theta)
+    monkeypatch.undo()
+    monkeypatch.setattr(_cache, "_active_dir", None)
+    plain = problem.evaluate(result.theta)
+    assert loaded[3].all()
+    for name, a, b in zip(("r", "J_shared", "J_event", "ok", "F", "T"), loaded, plain, strict=True):
+        np.testing.assert_array_equal(a, b, err_msg=name)
