@@ -163,6 +163,42 @@ def _log_cosh(u):
     return jnp.logaddexp(u, -u) - math.log(2.0)
 
 
+def _likelihood_blocks(problem: EventProblem, rtol=SAMPLER_RTOL, atol=SAMPLER_ATOL):
+    """The sampler's likelihood model of ``problem``: θ -> (r, J_shared, J_event, ok), the
+    residuals with each event's re-stick row, both Jacobian blocks and the flags
+    (``_evaluate`` with ``slide_on``) at the data's times, in the posterior's runs of events
+    (``EventProblem._groups`` as they are now), with the slip solver at ``rtol``, ``atol``."""
+    args = problem._data()
+    free, rF0 = problem.free, problem.random_F0
+    groups = problem._groups  # at the data's times, as here
+
+    def blocks(theta):
+        tau, y, mask, weight, app, shift_max, start = args
+        r, Jg, Je, ok, _, _ = _evaluate(
+            theta,
+            jnp.inf,
+            tau,
+            y,
+            mask,
+            weight,
+            app,
+            shift_max,
+            start,
+            rtol,
+            atol,
+            free=free,
+            slide_on=True,
+            random_F0=rF0,
+            # The posterior's runs (EventProblem._groups: on CPU one per recording,
+            # its slips vmapped, its windows cut to its longest; see there), though
+            # the chains are vmapped too: benchmarks/bench_event_map.py.
+            groups=groups,
+        )
+        return r, Jg, Je, ok
+
+    return blocks
+
+
 class _EventTarget:
     """The log density in whitened coordinates z (x = center + L z) and its pieces.
 
@@ -179,35 +215,10 @@ class _EventTarget:
         self.nt = nf + P * E  # the event problem's θ
         self.n_hyper = 4 if rF0 else 2
         self.D = self.nt + self.n_hyper + 1
-        args = problem._data()
         free = problem.free
-        groups = problem._groups  # at the data's times, as here
         real = jnp.asarray(np.flatnonzero(problem.mask.ravel()))
         self.n_real = int(problem.mask.sum())
-
-        def blocks(theta):
-            tau, y, mask, weight, app, shift_max, start = args
-            r, Jg, Je, ok, _, _ = _evaluate(
-                theta,
-                jnp.inf,
-                tau,
-                y,
-                mask,
-                weight,
-                app,
-                shift_max,
-                start,
-                rtol,
-                atol,
-                free=free,
-                slide_on=True,
-                random_F0=rF0,
-                # The posterior's runs (EventProblem._groups: on CPU one per recording,
-                # its slips vmapped, its windows cut to its longest; see there), though
-                # the chains are vmapped too: benchmarks/bench_event_map.py.
-                groups=groups,
-            )
-            return r, Jg, Je, ok
+        blocks = _likelihood_blocks(problem, rtol, atol)
 
         def loglik_and_grad(x):
             """Log likelihood and its gradient in x, assembled from the block-arrow

@@ -165,20 +165,14 @@ def test_the_sampler_s_coarser_solves_move_the_likelihood_by_a_fraction_of_the_n
     granfric's defaults: the weighted residuals (units of the noise) differ by about a
     millionth of the noise and their Jacobian by a few 1e-7 of its size (measured: 1.9e-6
     and 3.4e-7, at the optimum and at 3 points 0.05 away in every coordinate)."""
-    from fitting._event_posterior import (
-        SAMPLER_ATOL,
-        SAMPLER_RTOL,
-        _EventTarget,
-        default_event_priors,
-    )
+    from fitting._event_posterior import SAMPLER_ATOL, SAMPLER_RTOL, _likelihood_blocks
 
     rec, fit, post, _ = synthetic
     assert post.summary["settings"]["rtol"] == SAMPLER_RTOL == 1e-8
     problem = fitting.EventProblem([dict(t=rec["t"], F=rec["F"], **SYN_RIG)], [rec["events"]])
-    prior = default_event_priors(problem)
     # the residual blocks the sampler's log density is built on, at each pair of tolerances
     coarse_blocks, fine_blocks = (
-        _EventTarget(problem, fit.theta, "huber", prior, rtol, atol).blocks
+        _likelihood_blocks(problem, rtol, atol)
         for rtol, atol in ((SAMPLER_RTOL, SAMPLER_ATOL), (1e-10, 1e-12))
     )
 
@@ -204,12 +198,7 @@ def test_the_likelihood_of_several_recordings_runs_equals_one_vmapped_run(synthe
     at the start and at two points 0.05 away in every coordinate (measured, relative to
     each block's largest value: r 4.6e-14, J_shared 1.3e-13, J_event 6.3e-13; the batches'
     rounding differs)."""
-    from fitting._event_posterior import (
-        SAMPLER_ATOL,
-        SAMPLER_RTOL,
-        _EventTarget,
-        default_event_priors,
-    )
+    from fitting._event_posterior import _likelihood_blocks
 
     rec = synthetic[0]
     one = dict(t=rec["t"], F=rec["F"], **SYN_RIG)
@@ -218,16 +207,15 @@ def test_the_likelihood_of_several_recordings_runs_equals_one_vmapped_run(synthe
         [one, one], [rec["events"][:4], rec["events"][4:]], pad_to=longest + 32
     )
     assert len(problem._groups) == 2 and all(w < problem.K for *_, w in problem._groups)
-    prior = default_event_priors(problem)
-    runs = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    runs = _likelihood_blocks(problem)  # the sampler's tolerances, its runs
     problem._groups = None  # one run of every slip at full width, as on other backends
-    one_run = _EventTarget(problem, problem.theta0, "huber", prior, SAMPLER_RTOL, SAMPLER_ATOL)
+    one_run = _likelihood_blocks(problem)
     rng = np.random.default_rng(1)
     worst = np.zeros(3)
     for step in (0.0, 0.05, 0.05):
         theta = jnp.asarray(problem.theta0 + step * rng.standard_normal(problem.theta0.size))
-        a = [np.asarray(x) for x in runs.blocks(theta)]
-        b = [np.asarray(x) for x in one_run.blocks(theta)]
+        a = [np.asarray(x) for x in runs(theta)]
+        b = [np.asarray(x) for x in one_run(theta)]
         np.testing.assert_array_equal(a[3], b[3])
         assert a[3].all()
         for i in range(3):
