@@ -10,6 +10,11 @@
 
 Run from the repository root: ``python benchmarks/bench_sweep.py`` (~4 min on 2 cores);
 ``--quick``: (a) and (b) on small batches only, to check the script itself.
+``--xla-flag [--repeats N]``: instead, (b)'s sharded throughput in fresh processes without
+the compilation cache, N times each way, alternating, with the loop kernels of
+``granfric.configure_xla_cpu`` and with XLA's default loop threshold (1 KiB, pinned in
+``XLA_FLAGS``): the first call (compiling) and the steady state of each, the medians, their
+ratio, and whether the two gave the same periods bit for bit.
 XLA_FLAGS=--xla_force_host_platform_device_count=2 is set for everything (one XLA device
 per core; without it XLA:CPU has one device and a sweep runs on one core).
 """
@@ -218,10 +223,77 @@ def bench_vc():
     )
 
 
+_THROUGHPUT = textwrap.dedent(
+    """
+    import hashlib, json, time
+    import numpy as np
+    import granfric as gf
+    V = np.geomspace(1e-6, 2e-2, N_V)
+    app = gf.Apparatus(k=np.array([134.7, 1077.0])[:, None], M=0.0109, V=V[None, :])
+    params = gf.FrictionParams.paper()
+    t = time.perf_counter()
+    gf.sweep(params, app, progress=False)
+    first = time.perf_counter() - t
+    walls = []
+    for _ in range(3):
+        t = time.perf_counter()
+        c = gf.sweep(params, app, progress=False)
+        walls.append(time.perf_counter() - t)
+    digest = hashlib.sha256(np.asarray(c.period).tobytes()).hexdigest()
+    print(json.dumps(dict(first=first, steady=float(np.median(walls)), digest=digest,
+                          flag=gf._compile.xla_cpu_configured())))
+    """
+)
+
+
+def compare_loop_kernels(repeats: int, n_V: int = 2**15):
+    """``--xla-flag`` (module docstring)."""
+    sys.path.insert(0, str(ROOT))
+    from granfric._compile import XLA_CPU_FLAG, XLA_DEFAULT_LOOP_FLAG
+
+    base = os.environ["XLA_FLAGS"]
+    modes = {"loop kernels": XLA_CPU_FLAG, "XLA default": XLA_DEFAULT_LOOP_FLAG}
+    print(f"gf.sweep of {2 * n_V} points; XLA_FLAGS={base} plus each mode's entry; {load()}")
+    got = {m: [] for m in modes}
+    for i in range(repeats):
+        for mode, flag in modes.items():
+            env = dict(os.environ, GRANFRIC_NO_CACHE="1", XLA_FLAGS=f"{base} {flag}")
+            env["PYTHONPATH"] = str(ROOT)
+            code = _THROUGHPUT.replace("N_V", str(n_V))
+            run = subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            )
+            out = json.loads(run.stdout.strip().splitlines()[-1])
+            assert out["flag"] == (mode == "loop kernels"), out
+            got[mode].append(out)
+            print(
+                f"  run {i + 1} {mode:<12}: first call {out['first']:5.2f} s, steady "
+                f"{2 * n_V / out['steady']:,.0f} cycles/s ({out['steady']:.3f} s); "
+                f"{load()}"
+            )
+    med = {
+        m: {k: float(np.median([o[k] for o in v])) for k in ("first", "steady")}
+        for m, v in got.items()
+    }
+    a, b = med["loop kernels"], med["XLA default"]
+    print(
+        f"  medians: first call {a['first']:.2f} s against {b['first']:.2f} s (ratio "
+        f"{a['first'] / b['first']:.2f}); steady {2 * n_V / a['steady']:,.0f} against "
+        f"{2 * n_V / b['steady']:,.0f} cycles/s (time ratio {a['steady'] / b['steady']:.2f})"
+    )
+    digests = {o["digest"] for v in got.values() for o in v}
+    print(f"  the same periods bit for bit in every run: {len(digests) == 1}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="small (a) and (b) only")
-    quick = parser.parse_args().quick
+    parser.add_argument("--xla-flag", action="store_true", help="loop kernels vs XLA's default")
+    parser.add_argument("--repeats", type=int, default=3, help="runs each way (--xla-flag)")
+    args = parser.parse_args()
+    if args.xla_flag:
+        return compare_loop_kernels(args.repeats)
+    quick = args.quick
     import jax
 
     print(f"start: {load()}; XLA_FLAGS={os.environ['XLA_FLAGS']}; devices {jax.devices()}")

@@ -156,8 +156,10 @@ def configure_xla_cpu() -> bool:
     where running dominates: ``granfric fit --posterior`` sets it (a leapfrog step took 0.33
     of the time, the whole process 0.48: ``python benchmarks/bench_posterior.py
     --xla-flag``), and so does ``granfric fit --events`` (0.51 of the time on the 410 slips
-    of data/colas2019: ``python benchmarks/bench_event_fit.py --xla-flag``). The test
-    suite, mostly compilation, runs without it, as the library does by default (it took
+    of data/colas2019: ``python benchmarks/bench_event_fit.py --xla-flag``). A sweep, whose
+    loops run 4096 lanes at once, was as fast either way (``python benchmarks/bench_sweep.py
+    --xla-flag``) and keeps XLA's defaults. The test suite, mostly compilation, runs
+    without it, as the library does by default (it took
     685 and 687 s with it against 560 and 642 s without, fresh clones run one after
     another, and 530 against 535 s in a later pair).
 
