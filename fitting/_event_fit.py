@@ -446,10 +446,12 @@ def _model_program(args, statics):
     through the slip solver and its forward-mode Jacobian took most of a warm
     ``granfric fit --events`` (``python benchmarks/bench_event_fit.py --warm``). A program
     loaded once is kept for the process (up to ``_PROGRAMS_MAX`` of them), as jit keeps
-    its traces of ``_evaluate``; with the cache off that is ``_evaluate`` itself."""
-    if gf_cache.active_cache_dir() is None:
+    its traces of ``_evaluate``; with the cache off (or called inside a transformation, on
+    tracers) that is ``_evaluate`` itself."""
+    leaves = jax.tree.leaves(args)
+    if gf_cache.active_cache_dir() is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
         return functools.partial(_evaluate, **statics)
-    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in jax.tree.leaves(args))
+    shapes = tuple((tuple(x.shape), str(x.dtype)) for x in leaves)
     key = repr((sorted(statics.items()), jax.tree.structure(args), shapes))
     memo = (str(gf_cache.active_cache_dir()), key)
     with _PROGRAMS_LOCK:

@@ -173,17 +173,11 @@ def _likelihood_blocks(problem: EventProblem, rtol=SAMPLER_RTOL, atol=SAMPLER_AT
     groups = problem._groups  # at the data's times, as here
 
     def blocks(theta):
-        tau, y, mask, weight, app, shift_max, start = args
+        # args: τ, y, τ mask, weights, rig, onset-shift bounds, start (EventProblem._data)
         r, Jg, Je, ok, _, _ = _evaluate(
             theta,
             jnp.inf,
-            tau,
-            y,
-            mask,
-            weight,
-            app,
-            shift_max,
-            start,
+            *args,
             rtol,
             atol,
             free=free,
