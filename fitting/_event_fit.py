@@ -45,12 +45,10 @@ subtracted), each with its standard error.
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import functools
 import math
 import sys
-import threading
 import time
 from collections.abc import Mapping, Sequence
 
@@ -428,13 +426,6 @@ class EventProblem:
         )
 
 
-#: The event model's programs loaded from the cache's serialized traces in this process
-#: (``_model_program``), most recently used last.
-_PROGRAMS: collections.OrderedDict = collections.OrderedDict()
-_PROGRAMS_MAX = 16
-_PROGRAMS_LOCK = threading.Lock()
-
-
 def _model_program(args, statics):
     """The event model (``_evaluate`` at the least-squares fit's tolerances, ``statics``:
     free, random_F0, vmap_events, groups) as a function of ``args`` (θ, Huber scale, then
@@ -444,29 +435,16 @@ def _model_program(args, statics):
     line has it), its trace is kept on disk too (``granfric._exported``): a later process
     with the same layout and shapes neither traces nor compiles it. Tracing the model
     through the slip solver and its forward-mode Jacobian took most of a warm
-    ``granfric fit --events`` (``python benchmarks/bench_event_fit.py --warm``). A program
-    loaded once is kept for the process (up to ``_PROGRAMS_MAX`` of them), as jit keeps
-    its traces of ``_evaluate``; with the cache off (or called inside a transformation, on
-    tracers) that is ``_evaluate`` itself."""
+    ``granfric fit --events`` (``python benchmarks/bench_event_fit.py --warm``). With the
+    cache off (or called inside a transformation, on tracers) it is ``_evaluate`` itself."""
     leaves = jax.tree.leaves(args)
     if gf_cache.active_cache_dir() is None or any(isinstance(x, jax.core.Tracer) for x in leaves):
         return functools.partial(_evaluate, **statics)
     shapes = tuple((tuple(x.shape), str(x.dtype)) for x in leaves)
     key = repr((sorted(statics.items()), jax.tree.structure(args), shapes))
-    memo = (str(gf_cache.active_cache_dir()), key)
-    with _PROGRAMS_LOCK:
-        program = _PROGRAMS.get(memo)
-        if program is not None:
-            _PROGRAMS.move_to_end(memo)
-            return program
-    program = gf_exported.exported_jit(
+    return gf_exported.exported_jit(
         functools.partial(_evaluate.__wrapped__, **statics), args, key, "event-model"
     )
-    with _PROGRAMS_LOCK:
-        _PROGRAMS[memo] = program
-        while len(_PROGRAMS) > _PROGRAMS_MAX:
-            _PROGRAMS.popitem(last=False)
-    return program
 
 
 @gf_compile.jit(static_argnames=("free", "slide_on", "random_F0", "vmap_events", "groups"))

@@ -11,14 +11,18 @@ An entry is found by a key that the caller builds from everything its traced pro
 depends on (data, shapes, settings), to which this module adds the source of granfric and
 fitting, the versions of the JAX stack and the JAX settings that change a trace. An entry
 that fails its checksum, does not deserialize, or expects other inputs is deleted and the
-function traced again; concurrent writers each rename a complete file into place.
+function traced again; concurrent writers each rename a complete file into place. Within a
+process, a program loaded or exported once is returned again for the same key and inputs
+(``_LOADED``), as jit keeps its traces: not read and lowered anew for every caller.
 """
 
 from __future__ import annotations
 
+import collections
 import functools
 import hashlib
 import os
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -31,6 +35,12 @@ from ._compile import jit
 _FORMAT = "granfric-export-1"
 _PACKAGES = ("granfric", "fitting")
 _STACK = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "lineax", "numpy")
+
+#: The programs this process has loaded or exported, by cache directory and entry, with
+#: their exports (most recently used last, at most ``_LOADED_MAX``).
+_LOADED: collections.OrderedDict = collections.OrderedDict()
+_LOADED_MAX = 32
+_LOADED_LOCK = threading.Lock()
 
 
 @functools.cache
@@ -99,12 +109,18 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         return jit(fn)
     store = _cache._CheckedFileCache(directory / _cache.EXPORT_SUBDIR)
     entry = name + "-" + hashlib.sha256(f"{_environment_digest()}\0{key}".encode()).hexdigest()
+    loaded = (str(directory), entry)
+    with _LOADED_LOCK:
+        hit = _LOADED.get(loaded)
+        if hit is not None and _matches(hit[0], args):
+            _LOADED.move_to_end(loaded)
+            return hit[1]
     blob = store.get(entry)
     if blob is not None:
         try:
             exported = jax.export.deserialize(bytearray(blob))
             if _matches(exported, args):
-                return jit(exported.call)
+                return _keep(loaded, exported)
         except Exception:  # noqa: BLE001 - any unreadable entry is traced again
             pass
         store._file(entry).unlink(missing_ok=True)
@@ -134,7 +150,18 @@ def exported_jit(fn: Callable, args: Sequence, key: str, name: str = "fn") -> Ca
         store.put(entry, blob)
     except (ImportError, OSError):
         pass  # an unwritable cache costs a trace next time, nothing else
-    return jit(exported.call)
+    return _keep(loaded, exported)
+
+
+def _keep(loaded, exported) -> Callable:
+    """``exported``'s jitted call, kept in ``_LOADED`` under ``loaded``."""
+    program = jit(exported.call)
+    with _LOADED_LOCK:
+        _LOADED[loaded] = (exported, program)
+        _LOADED.move_to_end(loaded)
+        while len(_LOADED) > _LOADED_MAX:
+            _LOADED.popitem(last=False)
+    return program
 
 
 def export_entries(directory: str | os.PathLike) -> list[Path]:

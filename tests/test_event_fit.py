@@ -262,14 +262,14 @@ def test_a_process_loads_the_stored_event_model_which_is_the_traced_one(
     import jax
 
     import fitting._event_fit as event_fit
-    from granfric import _cache
+    from granfric import _cache, _exported
 
     def traced(*args, **kwargs):
         raise AssertionError("traced again although the model's trace is stored")
 
     assert _cache.active_cache_dir() is not None
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
-    monkeypatch.setattr(event_fit, "_PROGRAMS", collections.OrderedDict())
+    monkeypatch.setattr(_exported, "_LOADED", collections.OrderedDict())
     monkeypatch.setattr(event_fit, "_threshold_slip_force", traced)
     monkeypatch.setattr(jax.export, "export", traced)
     problem = fitting.EventProblem([rec], [recording["events"]])

@@ -1,8 +1,12 @@
 """Traced functions kept on disk (granfric._exported): a warm process neither traces nor
 exports, a damaged or stale entry is traced again, and a fit through the serialized model
-gives the fit of the plain jitted one."""
+gives the fit of the plain jitted one. Within one process a loaded program is kept
+(``_exported._LOADED``); ``_new_process`` clears it where a test stands for a later process,
+which reads the entry from disk."""
 
 from __future__ import annotations
+
+import collections
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +24,11 @@ def cache_dir(tmp_path, monkeypatch):
     directory.mkdir()
     monkeypatch.setattr(_cache, "_active_dir", directory)
     return directory
+
+
+def _new_process(monkeypatch):
+    """Forget the programs this process has loaded, as a later process would not have them."""
+    monkeypatch.setattr(_exported, "_LOADED", collections.OrderedDict())
 
 
 def _counted():
@@ -57,9 +66,26 @@ def test_second_load_neither_traces_nor_exports(cache_dir, monkeypatch):
         raise AssertionError("traced again although a good entry is stored")
 
     monkeypatch.setattr(jax.export, "export", no_export)
+    _new_process(monkeypatch)
     fn2, calls2 = _counted()
     _check(_exported.exported_jit(fn2, ARGS, "key-a", "t")(*ARGS))
     assert calls2 == []
+
+
+def test_a_process_keeps_what_it_loaded(cache_dir, monkeypatch):
+    """A second call with the same key and inputs returns the same program, without
+    reading the entry; inputs of other shapes under that key are traced again."""
+    fn, calls = _counted()
+    first = _exported.exported_jit(fn, ARGS, "key-a", "t")
+    (entry,) = _exported.export_entries(cache_dir)
+    entry.unlink()  # not read again
+    fn2, calls2 = _counted()
+    assert _exported.exported_jit(fn2, ARGS, "key-a", "t") is first and calls2 == []
+    other = (jnp.linspace(0.0, 1.0, 7), jnp.asarray(2.0))
+    fn3, calls3 = _counted()
+    out = _exported.exported_jit(fn3, other, "key-a", "t")(*other)
+    assert len(calls3) == 1
+    np.testing.assert_allclose(np.asarray(out["y"]), np.sin(np.asarray(other[0])) * 2.0)
 
 
 def test_another_key_is_another_entry(cache_dir):
@@ -72,7 +98,7 @@ def test_another_key_is_another_entry(cache_dir):
 
 
 @pytest.mark.parametrize("damage", ["truncated", "garbage-with-checksum", "other-shapes"])
-def test_damaged_or_stale_entry_is_traced_again(cache_dir, damage):
+def test_damaged_or_stale_entry_is_traced_again(cache_dir, damage, monkeypatch):
     fn, calls = _counted()
     _exported.exported_jit(fn, ARGS, "key-a", "t")
     (entry,) = _exported.export_entries(cache_dir)
@@ -88,16 +114,18 @@ def test_damaged_or_stale_entry_is_traced_again(cache_dir, damage):
         blob = jax.export.export(jax.jit(_counted()[0]))(*other).serialize()
         entry.unlink()
         store.put(name, bytes(blob))
+    _new_process(monkeypatch)
     fn2, calls2 = _counted()
     _check(_exported.exported_jit(fn2, ARGS, "key-a", "t")(*ARGS))
     assert len(calls2) == 1
     # and the entry written in its place is good: a third load does not trace
+    _new_process(monkeypatch)
     fn3, calls3 = _counted()
     _check(_exported.exported_jit(fn3, ARGS, "key-a", "t")(*ARGS))
     assert calls3 == []
 
 
-def test_concurrent_writers_leave_one_good_entry(cache_dir):
+def test_concurrent_writers_leave_one_good_entry(cache_dir, monkeypatch):
     from concurrent.futures import ThreadPoolExecutor
 
     fns = [_counted()[0] for _ in range(4)]
@@ -107,6 +135,7 @@ def test_concurrent_writers_leave_one_good_entry(cache_dir):
         _check(fn(*ARGS))
     assert len(_exported.export_entries(cache_dir)) == 1
     assert not list((cache_dir / "exported").glob("*.tmp"))
+    _new_process(monkeypatch)
     fn, calls = _counted()
     _check(_exported.exported_jit(fn, ARGS, "key-c", "t")(*ARGS))
     assert calls == []
@@ -156,6 +185,7 @@ def test_fit_through_serialized_model_equals_plain_jit_fit(small_dataset, cache_
         raise AssertionError("the stored model was traced again")
 
     monkeypatch.setattr(jax.export, "export", no_export)
+    _new_process(monkeypatch)
     loaded = fitting.FitProblem(small_dataset, free)
     monkeypatch.undo()
     a = fitting.fit(small_dataset, free, problem=plain)
