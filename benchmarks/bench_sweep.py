@@ -255,11 +255,11 @@ def compare_loop_kernels(repeats: int, n_V: int = 2**15):
     modes = {"loop kernels": XLA_CPU_FLAG, "XLA default": XLA_DEFAULT_LOOP_FLAG}
     print(f"gf.sweep of {2 * n_V} points; XLA_FLAGS={base} plus each mode's entry; {load()}")
     got = {m: [] for m in modes}
+    code = _THROUGHPUT.replace("N_V", str(n_V))
     for i in range(repeats):
         for mode, flag in modes.items():
             env = dict(os.environ, GRANFRIC_NO_CACHE="1", XLA_FLAGS=f"{base} {flag}")
             env["PYTHONPATH"] = str(ROOT)
-            code = _THROUGHPUT.replace("N_V", str(n_V))
             run = subprocess.run(
                 [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
             )
