@@ -157,11 +157,11 @@ def configure_xla_cpu() -> bool:
     of the time, the whole process 0.48: ``python benchmarks/bench_posterior.py
     --xla-flag``), and so does ``granfric fit --events`` (0.51 of the time on the 410 slips
     of data/colas2019: ``python benchmarks/bench_event_fit.py --xla-flag``). A sweep, whose
-    loops run 4096 lanes at once, was as fast either way (``python benchmarks/bench_sweep.py
-    --xla-flag``) and keeps XLA's defaults. The test suite, mostly compilation, runs
-    without it, as the library does by default (it took 685 and 687 s with it against 560
-    and 642 s without, fresh clones run one after another, and 530 against 535 s in a
-    later pair).
+    loops run 4096 lanes at once, gained less (0.84–0.97 of the steady-state time: ``python
+    benchmarks/bench_sweep.py --xla-flag``) and keeps XLA's defaults. The test suite,
+    mostly compilation, runs without it, as the library does by default (it took 685 and
+    687 s with it against 560 and 642 s without, fresh clones run one after another, and
+    530 against 535 s in a later pair).
 
     The setting is XLA's, read once when JAX starts its backend, and applies to every
     program of the process, the user's own included: so importing granfric does not make

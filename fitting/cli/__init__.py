@@ -84,9 +84,9 @@ def use_loop_kernels() -> None:
     time and the whole process 0.48, ``python benchmarks/bench_posterior.py --xla-flag``)
     and event fits (``fit --events``: the 410 slips of data/colas2019 in 0.51 of the time,
     ``python benchmarks/bench_event_fit.py --xla-flag``). A least-squares fit of curves,
-    mostly compiling, and a sweep, whose loops run 4096 lanes at once, took as long either
-    way (``bench_fit.py --quick``, ``bench_sweep.py --xla-flag``), and are left with XLA's
-    defaults.
+    mostly compiling, took as long either way (``bench_fit.py --quick``), and a sweep, whose
+    loops run 4096 lanes at once, gained less (0.84–0.97 of its steady-state time,
+    ``bench_sweep.py --xla-flag``): both are left with XLA's defaults.
 
     Only where JAX has not started its backend (the setting is read then, and applies to
     the whole process); ``GRANFRIC_XLA_DEFAULTS=1`` and ``XLA_FLAGS`` holding XLA's extra
