@@ -590,8 +590,11 @@ def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     phase = jnp.where(restuck, since - cycles * period, since)
     sliding = (since > 0) & (phase < slip_duration)
 
-    # One solve of the slip from onset, saved at the phases that fall inside a slip.
-    tau = jnp.clip(jnp.where(sliding, phase, 0.0), 0.0, None)
+    # One solve of the slip from onset, saved at the phases that fall inside a slip (a phase
+    # rounded below 0 at 0). Not jnp.clip: at a time exactly on an onset (phase 0, as for
+    # the first sample of a series fit's start, whose t_offset is that sample's time) its
+    # derivative is split between the two sides, halving the time derivative there.
+    tau = jnp.where(sliding & (phase >= 0.0), phase, 0.0)
     order = jnp.argsort(tau)
     tau_sorted = tau[order]
     tau_end = jnp.maximum(tau_sorted[-1], 0.0)

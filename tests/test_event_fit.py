@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,6 +173,31 @@ def test_schur_step_equals_the_dense_solve():
         d[nf:].reshape(E, 2),
     )
     np.testing.assert_allclose(np.concatenate([dg, de.ravel()]), want, rtol=1e-10, atol=1e-12)
+
+
+def test_the_jacobian_at_the_start_matches_central_differences_on_a_real_slip():
+    """The event model's Jacobian blocks at the fit's start, on a catalogued slip of a real
+    recording (k168_V1100 of data/colas2019), against central differences in every
+    parameter. The catalogue puts the onset on a sample, and the start's onset shift is 0:
+    that sample's time derivative used to be halved there (``jnp.clip``'s derivative is
+    split at a tie; granfric/_random_threshold.py), half the difference quotient."""
+    ds = fitting.load_dataset(Path(__file__).resolve().parents[1] / "data" / "colas2019")
+    recs, evs, _ = fitting.dataset_recordings(ds, curves=["k168_V1100.csv.gz"], max_events=1)
+    problem = fitting.EventProblem(recs, evs)
+    theta = np.asarray(problem.theta0, float)
+    r, J_shared, J_event, ok, _, _ = problem.evaluate(theta)
+    assert ok.all() and np.any(np.where(problem.mask, problem.tau, np.nan) == 0.0)
+    J = np.concatenate([J_shared[0], J_event[0]], axis=1)  # one slip: (samples, parameters)
+    assert J.shape[1] == theta.size
+    worst = 0.0
+    for j in range(theta.size):
+        step = np.zeros_like(theta)
+        step[j] = 1e-6 * max(1.0, abs(theta[j]))
+        fd = (problem.evaluate(theta + step)[0] - problem.evaluate(theta - step)[0])[0]
+        fd = fd / (2 * step[j])
+        worst = max(worst, np.max(np.abs(J[:, j] - fd)) / np.max(np.abs(fd)))
+    # measured: 7.9e-8 of a column's largest entry (without the fix 0.21, the halved entry)
+    assert worst < 5e-7, worst
 
 
 def test_cli_fit_events_on_catalogued_creeping_recording(tmp_path, capsys):

@@ -1,7 +1,9 @@
 """Autodiff gradients of the cycle observables against central finite differences (float64).
 
 Every observable with a derivative (period, amplitude, v_max, slip duration, dx_min) in every
-input (the friction law's α, b, F0, F1, n and the apparatus' k, M, V, g), for both solvers.
+input (the friction law's α, b, F0, F1, n and the apparatus' k, M, V, g), for both solvers;
+and the time derivative of the exact trajectory through a slip onset against its analytic
+value.
 """
 
 import jax
@@ -111,6 +113,31 @@ def test_exact_forward_mode_agrees_with_reverse_mode():
     jf = np.asarray(jax.jacfwd(fwd)(jnp.asarray(THETA0)))
     jr = np.asarray(jax.jacrev(exact_observables)(jnp.asarray(THETA0)))
     np.testing.assert_allclose(jf, jr, rtol=FORWARD_TOL, atol=1e-12 * np.max(np.abs(jr)))
+
+
+def test_the_spring_stretches_at_V_through_a_slip_onset_even_exactly_on_it():
+    """d(δx)/dt of the exact trajectory (forward mode in t) at the 17 floats within 8 ulp of
+    the second slip onset, where the plate is still at rest and the spring stretches at V.
+    Two of them fall exactly on the onset (phase 0), where the derivative was half of V
+    (``jnp.clip``'s derivative is split at a tie), which halved a series fit's Jacobian at
+    its first sample: the fit's start puts that sample on an onset (granfric/_exact.py)."""
+    import diffrax
+
+    p, a = gf.FrictionParams.paper(), gf.Apparatus.paper_fig2()
+    cycle = gf.stick_slip_cycle(p, a)
+    d = gf.to_dimensionless(p, a)
+    onset = float(d.F_max / d.a * gf.time_scale(a)) + float(cycle.period)
+    near = onset + np.arange(-8, 9) * np.spacing(onset)
+    # with times through the rest of the slip, so the solver takes steps of its usual size
+    ts = np.concatenate([near, onset + np.linspace(0.05, 0.95, 19) * float(cycle.slip_duration)])
+
+    def dx(t):
+        return gf.simulate_exact(p, a, t, adjoint=diffrax.ForwardMode()).dx
+
+    _, rate = jax.jvp(dx, (jnp.asarray(ts),), (jnp.ones(ts.size),))
+    rate = np.asarray(rate)[: near.size] / float(a.V)
+    # measured: within 2.2e-16 of 1 (before, 0.5 at two of them)
+    assert np.all(np.abs(rate - 1.0) < 2e-15), rate
 
 
 def test_smooth_gradients_match_and_converge_as_smoothing_shrinks(finite_differences, values):
