@@ -1,6 +1,6 @@
 """Start-up cost of granfric's largest programs, with granfric's diffrax loop and with
 diffrax's own (run: python benchmarks/bench_compile.py [--repeats N] [--only PROGRAM]
-[--emitters | --xla-flag | --batch | --gc | --gradient-cache]).
+[--emitters | --xla-flag | --batch | --gc | --gradient-cache | --opt-level]).
 
 granfric traces its solves with diffrax's integration loop whose t1 − 100 ULP floor is
 computed in closed form instead of 100 chained ``nextafter``s (granfric/_diffeqsolve.py;
@@ -35,6 +35,13 @@ CPU, against one vmapped batch (``GRANFRIC_FIT_VMAP=1``), on the ``fit model`` p
 ``--gc`` compares instead, on every program, Python's garbage-collector thresholds of the
 command line and the test suite (``granfric._compile.TRACING_GC_THRESHOLDS``) with
 Python's defaults.
+
+``--opt-level`` measures instead what LLVM's optimisation level does to XLA's compilation
+of the fit model, the event model, the critical velocity and a cycle (the last two in a
+``jax.jit`` of the call): in one fresh process each, each program is lowered anew and
+compiled at level 1 and at XLA's default 3 (granfric's other options as they are),
+alternating, ``--repeats`` times each; it prints the median compilation (not tracing) and
+later-call times, their ratios and the largest difference of the results.
 
 ``--gradient-cache`` measures instead what the persistent cache gives an eager
 ``jax.grad`` of the period (as a notebook calls it): the first call in a process with an
@@ -188,6 +195,116 @@ def _largest_difference(runs) -> float:
     return worst
 
 
+#: Per program: code that defines ``lower()`` (the program lowered anew, a ``jax.stages.
+#: Lowered``) and ``args`` (its arguments), for ``--opt-level``.
+_LOWERED = {
+    "fit model": """
+import math
+import jax.numpy as jnp
+import fitting
+problem = fitting.FitProblem(fitting.load_dataset(ROOT / "data" / "synthetic"))
+args = (jnp.asarray(problem.theta0), problem._xs, problem._nuis_start, problem._nuis_unit,
+        jnp.asarray(math.inf))
+def lower():
+    return jax.jit(problem._model_traceable).lower(*args)
+""",
+    "event model": """
+import jax.numpy as jnp
+import fitting
+from fitting import _event_fit
+from granfric._checks import status_reported_checks
+ds = fitting.load_dataset(ROOT / "data" / "colas2019")
+recs, evs, _ = fitting.dataset_recordings(ds, curves=["k168_V1100.csv.gz"], max_events=4)
+problem = fitting.EventProblem(recs, evs, random_F0=True)
+args = (jnp.asarray(problem.theta0), jnp.asarray(float("inf")), *problem._data())
+statics = dict(free=problem.free, random_F0=problem.random_F0,
+               vmap_events=problem._fit_vmapped, groups=None)
+def lower():
+    with status_reported_checks():
+        return _event_fit._evaluate.lower(*args, **statics)
+""",
+    "critical velocity": """
+import granfric as gf
+args = (gf.FrictionParams.paper(),)
+def lower():
+    return jax.jit(lambda p: gf.critical_velocity(p, 134.7, 0.0109)).lower(*args)
+""",
+    "cycle": """
+import granfric as gf
+args = (gf.FrictionParams.paper(), gf.Apparatus.paper_fig2())
+def lower():
+    return jax.jit(gf.stick_slip_cycle).lower(*args)
+""",
+}
+
+_OPT_LEVEL_RUNNER = """
+import json, sys, time
+from pathlib import Path
+import jax
+import numpy as np
+jax.config.update("jax_enable_x64", True)
+from granfric._compile import CPU_OPTIONS
+ROOT = Path(sys.argv[1])
+{body}
+got = {{1: [], 3: []}}
+values = {{}}
+for _ in range(int(sys.argv[2])):
+    for level in (1, 3):
+        jax.clear_caches()  # else the second compilation of a program is JAX's cached one
+        lowered = lower()
+        t = time.perf_counter()
+        compiled = lowered.compile(
+            compiler_options=CPU_OPTIONS | {{"xla_backend_optimization_level": level}}
+        )
+        compile_s = time.perf_counter() - t
+        out = jax.block_until_ready(compiled(*args))
+        later = []
+        for _ in range(5):
+            t = time.perf_counter()
+            jax.block_until_ready(compiled(*args))
+            later.append(time.perf_counter() - t)
+        got[level].append((compile_s, sorted(later)[2]))
+        values[level] = np.concatenate(
+            [np.asarray(x, float).ravel() for x in jax.tree.leaves(out)]
+        )
+scale = np.nanmax(np.abs(values[3]))
+print(json.dumps(dict(got=got, diff=float(np.nanmax(np.abs(values[1] - values[3]))) / scale)))
+"""
+
+
+def opt_level(programs, repeats: int) -> None:
+    """``--opt-level`` (module docstring)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("GRANFRIC_")}
+    env["GRANFRIC_NO_CACHE"] = "1"
+    print(
+        "| program | compile at level 1 | at level 3 | ratio | later call at 1 | at 3 "
+        "| ratio | largest difference |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for program in programs:
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                _OPT_LEVEL_RUNNER.format(body=_LOWERED[program]),
+                str(ROOT),
+                str(repeats),
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+            cwd=ROOT,
+        )
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        (c1, r1), (c3, r3) = (np.median(out["got"][str(lv)], axis=0) for lv in (1, 3))
+        print(
+            f"| {program} | {c1:.2f} s | {c3:.2f} s | {c1 / c3:.2f} | {1e3 * r1:.2f} ms "
+            f"| {1e3 * r3:.2f} ms | {r1 / r3:.2f} | {out['diff']:.1e} |",
+            flush=True,
+        )
+
+
 _EAGER_GRAD = """
 import sys, time
 import jax
@@ -231,7 +348,9 @@ def gradient_cache(repeats: int) -> None:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="processes per configuration")
-    parser.add_argument("--only", choices=sorted(_PROGRAMS), help="one program")
+    parser.add_argument(
+        "--only", choices=sorted(set(_PROGRAMS) | set(_LOWERED)), help="one program"
+    )
     # One comparison per run: the modes exclude each other (argparse says so and exits 2).
     modes = parser.add_mutually_exclusive_group()
     modes.add_argument(
@@ -260,14 +379,24 @@ def main(argv=None):
         action="store_true",
         help="time an eager jax.grad with an empty and with a filled cache instead",
     )
+    modes.add_argument(
+        "--opt-level",
+        action="store_true",
+        help="compile each program at LLVM level 1 and 3 in one process instead",
+    )
     args = parser.parse_args(argv)
     if args.batch and args.only not in (None, "fit model"):
         parser.error(f"--batch compares the fit model only, got --only {args.only!r}")
     if args.gradient_cache and args.only is not None:
         parser.error(f"--gradient-cache times the period's gradient only, got --only {args.only!r}")
+    if args.only is not None and args.only not in (_LOWERED if args.opt_level else _PROGRAMS):
+        parser.error(f"--only {args.only!r} is not a program of this mode")
     print(f"load average at start: {os.getloadavg()[0]:.2f}", flush=True)
     if args.gradient_cache:
         gradient_cache(args.repeats)
+        return
+    if args.opt_level:
+        opt_level([args.only] if args.only else list(_LOWERED), args.repeats)
         return
     chosen = [
         m for m in ("emitters", "xla-flag", "batch", "gc") if getattr(args, m.replace("-", "_"))
