@@ -148,6 +148,20 @@ _OTHER = {
 }
 
 
+def _last_json(code: str, argv: list[str], env: dict) -> dict:
+    """Run ``code`` in a fresh Python (in the repository, with ``env``) with ``argv``; the
+    JSON object of its last line of output."""
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+        cwd=ROOT,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 def run(program: str, other: bool, mode: str = "loop") -> dict:
     """One fresh process: ``other`` selects the comparison of ``mode`` (``_OTHER``:
     diffrax's own loop, XLA's default compile options, the XLA:CPU flag, the fit model
@@ -168,15 +182,7 @@ def run(program: str, other: bool, mode: str = "loop") -> dict:
     code = _RUNNER.format(body=_PROGRAMS[program])
     with tempfile.TemporaryDirectory() as tmp:
         values = Path(tmp) / "values.npy"
-        proc = subprocess.run(
-            [sys.executable, "-c", code, str(ROOT), str(values)],
-            capture_output=True,
-            text=True,
-            env=env,
-            check=True,
-            cwd=ROOT,
-        )
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        out = _last_json(code, [str(ROOT), str(values)], env)
         out["values"] = np.load(values)
     return out
 
@@ -282,21 +288,8 @@ def opt_level(programs, repeats: int) -> None:
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for program in programs:
-        proc = subprocess.run(
-            [
-                sys.executable,
-                "-c",
-                _OPT_LEVEL_RUNNER.format(body=_LOWERED[program]),
-                str(ROOT),
-                str(repeats),
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-            check=True,
-            cwd=ROOT,
-        )
-        out = json.loads(proc.stdout.strip().splitlines()[-1])
+        code = _OPT_LEVEL_RUNNER.format(body=_LOWERED[program])
+        out = _last_json(code, [str(ROOT), str(repeats)], env)
         (c1, r1), (c3, r3) = (np.median(out["got"][str(lv)], axis=0) for lv in (1, 3))
         print(
             f"| {program} | {c1:.2f} s | {c3:.2f} s | {c1 / c3:.2f} | {1e3 * r1:.2f} ms "
