@@ -477,6 +477,17 @@ def _dimensionless_cycle(d: Dimensionless, opts: SolverOptions):
     )
 
 
+def _clip_to_slip(tau, tau_end=None):
+    """``tau`` clipped to the slip [0, ``tau_end``] (no end: [0, ∞)), with the derivative
+    of ``tau`` itself inside it, both ends included. Not ``jnp.clip`` alone: at a time
+    exactly on a bound its derivative is split between the two sides, halving the time
+    derivative there, and the fits put samples exactly on onsets at their start (a series
+    fit's t_offset is its first sample's time; an event fit's onset shift is 0, and the
+    catalogue puts every onset on a sample)."""
+    inside = tau >= 0.0 if tau_end is None else (tau >= 0.0) & (tau <= tau_end)
+    return jnp.where(inside, tau, jnp.clip(tau, 0.0, tau_end))
+
+
 def _sanitise(params: FrictionParams, apparatus: Apparatus):
     """Replace invalid (traced) inputs by safe ones so a batch never crashes or hangs.
 
@@ -591,10 +602,8 @@ def _trajectory(params, apparatus, ts, opts, traj_max_steps):
     sliding = (since > 0) & (phase < slip_duration)
 
     # One solve of the slip from onset, saved at the phases that fall inside a slip (a phase
-    # rounded below 0 at 0). Not jnp.clip: at a time exactly on an onset (phase 0, as for
-    # the first sample of a series fit's start, whose t_offset is that sample's time) its
-    # derivative is split between the two sides, halving the time derivative there.
-    tau = jnp.where(sliding & (phase >= 0.0), phase, 0.0)
+    # rounded below 0 at 0).
+    tau = _clip_to_slip(jnp.where(sliding, phase, 0.0))
     order = jnp.argsort(tau)
     tau_sorted = tau[order]
     tau_end = jnp.maximum(tau_sorted[-1], 0.0)

@@ -45,6 +45,7 @@ from ._exact import (
     _RESTUCK,
     _STEADY,
     SolverOptions,
+    _clip_to_slip,
     _safe_apparatus,
     _safe_params,
     _sanitise,
@@ -396,10 +397,7 @@ def _threshold_slip_force(params, apparatus, F_onset, tau, opts, slide_on=False,
         tau_end = jnp.where(restuck, r["t_end"], last * (1.0 + 1e-9) + 1e-9)
     else:
         tau_end = jnp.where(restuck, r["t_end"], 1.0)
-    # The slip's times, clipped to it. Not jnp.clip alone: at a time exactly on the onset
-    # or the restick (an event fit's start puts a sample on each catalogued onset) its
-    # derivative is split between the two sides, halving the time derivative there.
-    in_slip = jnp.where((tt >= 0.0) & (tt <= tau_end), tt, jnp.clip(tt, 0.0, tau_end))
+    in_slip = _clip_to_slip(tt, tau_end)
     if slide_on:
         s_slip, v_slip, ok = _slip_force(d, tau_end, in_slip, opts, velocity=True, dense=dense)
     else:
