@@ -150,3 +150,13 @@ def first_state_errors(target, scales=(0.0, 0.5, 1.0), seed=1):
         worst_value = max(worst_value, abs(value - want_value) / abs(want_value))
         worst_grad = max(worst_grad, np.abs(grad - want_grad).max() / np.abs(want_grad).max())
     return worst_value, worst_grad
+
+
+def new_process(monkeypatch):
+    """Forget the programs this process has loaded (``granfric._exported._LOADED``), as a
+    later process would not have them: it reads the stored entries from disk."""
+    import collections
+
+    from granfric import _exported
+
+    monkeypatch.setattr(_exported, "_LOADED", collections.OrderedDict())

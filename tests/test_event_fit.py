@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import new_process
 from recordings import synthetic_recording
 
 import fitting
@@ -283,19 +284,17 @@ def test_a_process_loads_the_stored_event_model_which_is_the_traced_one(
     the fixture's problem without tracing the slip model or exporting anything, and the
     stored program gives what ``_evaluate`` traced afresh gives (the cache off), bit for
     bit: the same program, compiled by the same XLA."""
-    import collections
-
     import jax
 
     import fitting._event_fit as event_fit
-    from granfric import _cache, _exported
+    from granfric import _cache
 
     def traced(*args, **kwargs):
         raise AssertionError("traced again although the model's trace is stored")
 
     assert _cache.active_cache_dir() is not None
     rec = dict(t=recording["t"], F=recording["F"], **RIG)
-    monkeypatch.setattr(_exported, "_LOADED", collections.OrderedDict())
+    new_process(monkeypatch)
     monkeypatch.setattr(event_fit, "_threshold_slip_force", traced)
     monkeypatch.setattr(jax.export, "export", traced)
     problem = fitting.EventProblem([rec], [recording["events"]])

@@ -1,17 +1,16 @@
 """Traced functions kept on disk (granfric._exported): a warm process neither traces nor
 exports, a damaged or stale entry is traced again, and a fit through the serialized model
 gives the fit of the plain jitted one. Within one process a loaded program is kept
-(``_exported._LOADED``); ``_new_process`` clears it where a test stands for a later process,
+(``_exported._LOADED``); ``new_process`` clears it where a test stands for a later process,
 which reads the entry from disk."""
 
 from __future__ import annotations
-
-import collections
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import new_process
 from test_fit_recovery import _slip_velocity, _write
 
 import fitting
@@ -24,11 +23,6 @@ def cache_dir(tmp_path, monkeypatch):
     directory.mkdir()
     monkeypatch.setattr(_cache, "_active_dir", directory)
     return directory
-
-
-def _new_process(monkeypatch):
-    """Forget the programs this process has loaded, as a later process would not have them."""
-    monkeypatch.setattr(_exported, "_LOADED", collections.OrderedDict())
 
 
 def _counted():
@@ -66,7 +60,7 @@ def test_second_load_neither_traces_nor_exports(cache_dir, monkeypatch):
         raise AssertionError("traced again although a good entry is stored")
 
     monkeypatch.setattr(jax.export, "export", no_export)
-    _new_process(monkeypatch)
+    new_process(monkeypatch)
     fn2, calls2 = _counted()
     _check(_exported.exported_jit(fn2, ARGS, "key-a", "t")(*ARGS))
     assert calls2 == []
@@ -114,12 +108,12 @@ def test_damaged_or_stale_entry_is_traced_again(cache_dir, damage, monkeypatch):
         blob = jax.export.export(jax.jit(_counted()[0]))(*other).serialize()
         entry.unlink()
         store.put(name, bytes(blob))
-    _new_process(monkeypatch)
+    new_process(monkeypatch)
     fn2, calls2 = _counted()
     _check(_exported.exported_jit(fn2, ARGS, "key-a", "t")(*ARGS))
     assert len(calls2) == 1
     # and the entry written in its place is good: a third load does not trace
-    _new_process(monkeypatch)
+    new_process(monkeypatch)
     fn3, calls3 = _counted()
     _check(_exported.exported_jit(fn3, ARGS, "key-a", "t")(*ARGS))
     assert calls3 == []
@@ -135,7 +129,7 @@ def test_concurrent_writers_leave_one_good_entry(cache_dir, monkeypatch):
         _check(fn(*ARGS))
     assert len(_exported.export_entries(cache_dir)) == 1
     assert not list((cache_dir / "exported").glob("*.tmp"))
-    _new_process(monkeypatch)
+    new_process(monkeypatch)
     fn, calls = _counted()
     _check(_exported.exported_jit(fn, ARGS, "key-c", "t")(*ARGS))
     assert calls == []
@@ -185,7 +179,7 @@ def test_fit_through_serialized_model_equals_plain_jit_fit(small_dataset, cache_
         raise AssertionError("the stored model was traced again")
 
     monkeypatch.setattr(jax.export, "export", no_export)
-    _new_process(monkeypatch)
+    new_process(monkeypatch)
     loaded = fitting.FitProblem(small_dataset, free)
     monkeypatch.undo()
     a = fitting.fit(small_dataset, free, problem=plain)
