@@ -20,7 +20,7 @@ def test_notebook_is_committed_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path, monkeypatch):
+def test_notebook_executes(path, monkeypatch, tmp_path):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     # A fresh kernel sees the devices and XLA settings a user's would: not the extra CPU
     # devices that in-process command-line tests of this worker may have put into XLA_FLAGS
@@ -33,11 +33,13 @@ def test_notebook_executes(path, monkeypatch):
     # temporary folders of their own.
     before = sorted(p.name for p in path.parent.iterdir())
     nb = nbformat.read(path, as_version=4)
-    # The kernel shares the test session's compilation cache (GRANFRIC_CACHE_DIR, see
-    # conftest.py), as the command line would, so what the unit tests compiled is loaded, not
-    # compiled again; the cell is added in memory only, and is checked for errors as the rest.
-    enable = "import granfric\ngranfric.enable_compilation_cache()"
-    nb.cells.insert(0, nbformat.v4.new_code_cell(enable))
+    # Every notebook turns on granfric's compilation cache in its first cell, so that a
+    # notebook run again in a new kernel loads its compiled programs instead of compiling
+    # them: here into a folder of this test's own (GRANFRIC_CACHE_DIR, which the kernel
+    # inherits), which must hold the programs afterwards.
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("GRANFRIC_CACHE_DIR", str(cache))
+    monkeypatch.delenv("GRANFRIC_NO_CACHE", raising=False)
     client = NotebookClient(
         nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
@@ -51,3 +53,4 @@ def test_notebook_executes(path, monkeypatch):
     ]
     assert not errors
     assert sorted(p.name for p in path.parent.iterdir()) == before
+    assert any(cache.glob("*-granfric")), f"{path.name} stored no compiled program in {cache}"
