@@ -20,7 +20,7 @@ def test_notebook_is_committed_without_outputs(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path, monkeypatch, tmp_path):
+def test_notebook_executes(path, monkeypatch):
     monkeypatch.setenv("MPLBACKEND", "Agg")
     # A fresh kernel sees the devices and XLA settings a user's would: not the extra CPU
     # devices that in-process command-line tests of this worker may have put into XLA_FLAGS
@@ -35,11 +35,16 @@ def test_notebook_executes(path, monkeypatch, tmp_path):
     nb = nbformat.read(path, as_version=4)
     # Every notebook turns on granfric's compilation cache in its first cell, so that a
     # notebook run again in a new kernel loads its compiled programs instead of compiling
-    # them: here into a folder of this test's own (GRANFRIC_CACHE_DIR, which the kernel
-    # inherits), which must hold the programs afterwards.
-    cache = tmp_path / "cache"
-    monkeypatch.setenv("GRANFRIC_CACHE_DIR", str(cache))
+    # them. The kernel inherits GRANFRIC_CACHE_DIR, the test session's cache (conftest.py),
+    # so it also loads what the tests before it compiled; a last cell, added in memory only
+    # and checked for errors as the rest, asserts that the notebook turned the cache on there.
     monkeypatch.delenv("GRANFRIC_NO_CACHE", raising=False)
+    check = (
+        "import os\nfrom pathlib import Path\n\nimport granfric._cache\n\n"
+        "active = granfric._cache.active_cache_dir()\n"
+        "assert active == Path(os.environ['GRANFRIC_CACHE_DIR']), f'cache at {active}'"
+    )
+    nb.cells.append(nbformat.v4.new_code_cell(check))
     client = NotebookClient(
         nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
@@ -53,4 +58,3 @@ def test_notebook_executes(path, monkeypatch, tmp_path):
     ]
     assert not errors
     assert sorted(p.name for p in path.parent.iterdir()) == before
-    assert any(cache.glob("*-granfric")), f"{path.name} stored no compiled program in {cache}"
