@@ -30,19 +30,15 @@ NOTEBOOKS = ROOT / "notebooks"
 
 
 def run_notebook(path: Path, cache: Path) -> float:
-    """Wall time of one top-to-bottom run of ``path`` in a fresh kernel using ``cache``."""
+    """Wall time of one top-to-bottom run of ``path`` in a fresh kernel using ``cache``
+    (a cell that raises stops it: nbclient's ``CellExecutionError`` names the cell)."""
     nb = nbformat.read(path, as_version=4)
     os.environ["GRANFRIC_CACHE_DIR"] = str(cache)
     t = time.perf_counter()
     NotebookClient(
         nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}}
     ).execute()
-    elapsed = time.perf_counter() - t
-    for cell in nb.cells:
-        for out in cell.get("outputs", []):
-            if out.get("output_type") == "error":
-                raise SystemExit(f"{path.name}: a cell raised {out.get('ename')}")
-    return elapsed
+    return time.perf_counter() - t
 
 
 def main() -> None:
@@ -67,14 +63,14 @@ def main() -> None:
             cold = run_notebook(path, Path(cache))
             warm = [run_notebook(path, Path(cache)) for _ in range(args.repeats)]
         med = statistics.median(warm)
-        rows.append((path.name, cold, warm, med))
+        rows.append((cold, med))
         print(
             f"{path.name:40s} cold {cold:6.1f} s   warm "
             + ", ".join(f"{w:.1f}" for w in warm)
             + f" s   warm/cold {med / cold:.2f}",
             flush=True,
         )
-    cold_sum, warm_sum = sum(r[1] for r in rows), sum(r[3] for r in rows)
+    cold_sum, warm_sum = (sum(col) for col in zip(*rows, strict=True))
     print(
         f"{'all':40s} cold {cold_sum:6.1f} s   warm {warm_sum:.1f} s   "
         f"warm/cold {warm_sum / cold_sum:.2f}"
